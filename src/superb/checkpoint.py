@@ -1,0 +1,74 @@
+"""Checkpoints without pickle: a msgpack file holding a parameter pytree and JSON metadata.
+
+The file is ``flax.serialization.msgpack_serialize({"format": ..., "metadata": <json str>,
+"state": <pytree of arrays>})``; loading never executes code from the file. Writes are atomic.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from flax import serialization
+
+from superb.atomic import write_bytes
+from superb.errors import DataError
+
+__all__ = ["load_checkpoint", "save_checkpoint"]
+
+FORMAT = "superb-checkpoint-v1"
+
+
+def _to_numpy(tree: Any) -> Any:
+    if isinstance(tree, dict):
+        return {str(k): _to_numpy(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return {str(i): _to_numpy(v) for i, v in enumerate(tree)}
+    return np.asarray(tree)
+
+
+def save_checkpoint(
+    path: str | os.PathLike[str], state: Any, metadata: dict[str, Any] | None = None
+) -> None:
+    """Write ``state`` (a nested dict of arrays, e.g. Flax params) and JSON-able metadata.
+
+    Lists and tuples in ``state`` are stored as dicts keyed "0", "1", ...
+    """
+    payload = {
+        "format": FORMAT,
+        "metadata": json.dumps(metadata or {}, sort_keys=True),
+        "state": _to_numpy(serialization.to_state_dict(state)),
+    }
+    write_bytes(path, serialization.msgpack_serialize(payload))
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Read a checkpoint: ``(state as nested dict of numpy arrays, metadata)``.
+
+    Raises :class:`DataError` naming the file when it is missing, truncated or not a
+    checkpoint. Use ``flax.serialization.from_state_dict(template, state)`` to restore a
+    typed pytree.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise DataError("file", f"cannot read: {error.strerror}", str(path)) from None
+    try:
+        payload = serialization.msgpack_restore(raw)
+    except Exception:
+        raise DataError(
+            "file", "not a msgpack checkpoint (truncated or corrupt)", str(path)
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise DataError("format", f"not a {FORMAT} file", str(path))
+    try:
+        metadata = json.loads(payload["metadata"])
+    except (KeyError, TypeError, json.JSONDecodeError):
+        raise DataError("metadata", "missing or not JSON", str(path)) from None
+    if "state" not in payload:
+        raise DataError("state", "missing", str(path))
+    return payload["state"], metadata

@@ -1,0 +1,262 @@
+"""The trajectory data model: flat per-step arrays plus episode boundaries.
+
+Every dataset format is read into one immutable :class:`Trajectories`; every later stage
+(returns, augmentation, policies) works on its flat arrays, so no stage loops over episodes in
+Python.
+
+Episode semantics. Episode ``e`` covers steps ``episode_starts[e] : episode_starts[e + 1]``.
+Its last step is either *terminal* (the environment ended: nothing follows, the return after
+it is zero) or a *timeout* (the episode was cut short: the state after it still has a value,
+which return computations may bootstrap). When a step is flagged both, terminal wins.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from superb.errors import DataError
+
+__all__ = ["Trajectories"]
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array = np.asarray(array)
+    if array.flags.writeable:
+        array = array.view()
+        array.flags.writeable = False
+    return array
+
+
+def _check_numeric(name: str, array: np.ndarray, ranks: tuple[int, ...] | None) -> np.ndarray:
+    array = np.asarray(array)
+    if array.dtype == object or not (
+        np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
+    ):
+        raise DataError(name, f"must hold numbers, found dtype {array.dtype}")
+    if ranks is not None and array.ndim not in ranks:
+        wanted = " or ".join(str(r) for r in ranks)
+        raise DataError(name, f"must have rank {wanted}, found shape {array.shape}")
+    if ranks is None and array.ndim < 2:
+        raise DataError(name, f"must have rank 2 or more (steps, ...), found shape {array.shape}")
+    if np.issubdtype(array.dtype, np.floating):
+        finite = np.isfinite(array)
+        if not finite.all():
+            bad = np.argwhere(~finite)[0]
+            value = array[tuple(bad)]
+            raise DataError(name, f"contains {value} at step {int(bad[0])}")
+    return array
+
+
+def _check_flags(name: str, array: np.ndarray | None, n: int) -> np.ndarray:
+    if array is None:
+        return np.zeros(n, dtype=bool)
+    array = np.asarray(array)
+    if array.ndim != 1:
+        raise DataError(name, f"must have rank 1, found shape {array.shape}")
+    if array.dtype == bool:
+        return array
+    if array.dtype == object or not (
+        np.issubdtype(array.dtype, np.integer) or np.issubdtype(array.dtype, np.floating)
+    ):
+        raise DataError(name, f"must be boolean or 0/1, found dtype {array.dtype}")
+    bad = np.flatnonzero((array != 0) & (array != 1))
+    if bad.size:
+        raise DataError(name, f"must be boolean or 0/1, found {array[bad[0]]} at step {bad[0]}")
+    return array.astype(bool)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectories:
+    """An offline dataset as flat per-step arrays plus episode boundaries (immutable).
+
+    Build it with :meth:`from_arrays`, which validates every field; the constructor expects
+    already-validated arrays.
+    """
+
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminals: np.ndarray
+    timeouts: np.ndarray
+    episode_starts: np.ndarray
+    next_observations: np.ndarray | None = None
+    extras: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("observations", "actions", "rewards", "terminals", "timeouts"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        object.__setattr__(self, "episode_starts", _frozen(self.episode_starts))
+        if self.next_observations is not None:
+            object.__setattr__(self, "next_observations", _frozen(self.next_observations))
+        extras = {key: _frozen(value) for key, value in self.extras.items()}
+        object.__setattr__(self, "extras", MappingProxyType(extras))
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def from_arrays(
+        cls,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        terminals: np.ndarray | None = None,
+        timeouts: np.ndarray | None = None,
+        *,
+        next_observations: np.ndarray | None = None,
+        episode_starts: np.ndarray | None = None,
+        extras: Mapping[str, np.ndarray] | None = None,
+    ) -> Trajectories:
+        """Validate arrays and build a dataset.
+
+        Episode boundaries come from ``episode_starts`` when given, otherwise from
+        ``terminals | timeouts``. A last step of an episode that carries neither flag (for
+        example the final step of a D4RL file) is marked as a timeout: the data stops there,
+        the environment did not. Raises :class:`DataError` naming the field and the problem.
+        """
+        observations = _check_numeric("observations", observations, None)
+        n = observations.shape[0]
+        if n == 0:
+            raise DataError("observations", "the dataset is empty (0 steps)")
+        actions = _check_numeric("actions", actions, (1, 2))
+        rewards = _check_numeric("rewards", rewards, (1,))
+        if np.issubdtype(rewards.dtype, np.integer):
+            rewards = rewards.astype(np.float64)
+        fields = {"actions": actions, "rewards": rewards}
+        if next_observations is not None:
+            next_observations = _check_numeric("next_observations", next_observations, None)
+            fields["next_observations"] = next_observations
+            if next_observations.shape[1:] != observations.shape[1:]:
+                raise DataError(
+                    "next_observations",
+                    f"has per-step shape {next_observations.shape[1:]}, "
+                    f"expected {observations.shape[1:]} (as 'observations')",
+                )
+        terminals = _check_flags("terminals", terminals, n)
+        timeouts = _check_flags("timeouts", timeouts, n)
+        fields |= {"terminals": terminals, "timeouts": timeouts}
+        extras = dict(extras or {})
+        for key, value in extras.items():
+            value = np.asarray(value)
+            if value.dtype == object:
+                raise DataError(key, "must be a numeric or string array, found dtype object")
+            if value.ndim == 0:
+                raise DataError(key, "must have one entry per step, found a scalar")
+            extras[key] = value
+            fields[key] = value
+        for name, value in fields.items():
+            if value.shape[0] != n:
+                raise DataError(
+                    name, f"has {value.shape[0]} steps, expected {n} (as 'observations')"
+                )
+
+        ends = terminals | timeouts
+        if episode_starts is None:
+            starts = np.concatenate([[0], np.flatnonzero(ends[:-1]) + 1, [n]])
+        else:
+            starts = np.asarray(episode_starts)
+            if starts.ndim != 1 or not np.issubdtype(starts.dtype, np.integer):
+                raise DataError("episode_starts", "must be a 1-D integer array")
+            if starts.size == 0 or starts[0] != 0:
+                raise DataError("episode_starts", "must begin with 0")
+            if starts[-1] != n:
+                starts = np.append(starts, n)
+            lengths = np.diff(starts)
+            if (lengths <= 0).any():
+                e = int(np.flatnonzero(lengths <= 0)[0])
+                raise DataError("episode_starts", f"episode {e} has length {lengths[e]}")
+            is_last = np.zeros(n, dtype=bool)
+            is_last[starts[1:] - 1] = True
+            inner = np.flatnonzero(ends & ~is_last)
+            if inner.size:
+                flag = "terminals" if terminals[inner[0]] else "timeouts"
+                raise DataError(flag, f"step {inner[0]} ends an episode but is not its last step")
+        starts = starts.astype(np.int64)
+        last = starts[1:] - 1
+        unflagged = last[~ends[last]]
+        if unflagged.size:
+            timeouts = timeouts.copy()
+            timeouts[unflagged] = True
+        timeouts = timeouts & ~terminals
+        return cls(
+            observations=observations,
+            actions=actions,
+            rewards=rewards,
+            terminals=terminals,
+            timeouts=timeouts,
+            episode_starts=starts,
+            next_observations=next_observations,
+            extras=extras,
+        )
+
+    # ----------------------------------------------------------------- shape facts
+    @property
+    def num_steps(self) -> int:
+        return int(self.observations.shape[0])
+
+    def __len__(self) -> int:
+        return self.num_steps
+
+    @property
+    def num_episodes(self) -> int:
+        return int(self.episode_starts.size - 1)
+
+    @property
+    def episode_lengths(self) -> np.ndarray:
+        return np.diff(self.episode_starts)
+
+    @property
+    def episode_ids(self) -> np.ndarray:
+        """The episode index of every step."""
+        return np.repeat(np.arange(self.num_episodes), self.episode_lengths)
+
+    @property
+    def is_last(self) -> np.ndarray:
+        """True on the last step of every episode."""
+        flags = np.zeros(self.num_steps, dtype=bool)
+        flags[self.episode_starts[1:] - 1] = True
+        return flags
+
+    # ----------------------------------------------------------------- views
+    def episode(self, index: int) -> Trajectories:
+        """Episode ``index`` as a one-episode dataset (views, no copies)."""
+        if not -self.num_episodes <= index < self.num_episodes:
+            raise IndexError(f"episode {index} out of range (0..{self.num_episodes - 1})")
+        index %= self.num_episodes
+        lo, hi = int(self.episode_starts[index]), int(self.episode_starts[index + 1])
+        part = slice(lo, hi)
+        return Trajectories(
+            observations=self.observations[part],
+            actions=self.actions[part],
+            rewards=self.rewards[part],
+            terminals=self.terminals[part],
+            timeouts=self.timeouts[part],
+            episode_starts=np.array([0, hi - lo], dtype=np.int64),
+            next_observations=None
+            if self.next_observations is None
+            else self.next_observations[part],
+            extras={key: value[part] for key, value in self.extras.items()},
+        )
+
+    def episodes(self) -> Iterator[Trajectories]:
+        for index in range(self.num_episodes):
+            yield self.episode(index)
+
+    def successor_observations(self) -> np.ndarray:
+        """The observation of the state each step leads to.
+
+        Inside an episode that is the next step's observation. After an episode's last step it
+        is ``next_observations`` when the dataset has it; otherwise the last observation
+        itself stands in for it (only a timeout's successor is ever evaluated, and then only
+        by the ``bootstrap`` end-of-episode rule).
+        """
+        successors = np.empty_like(self.observations)
+        successors[:-1] = self.observations[1:]
+        last = self.episode_starts[1:] - 1
+        if self.next_observations is not None:
+            successors[last] = self.next_observations[last]
+        else:
+            successors[last] = self.observations[last]
+        return successors

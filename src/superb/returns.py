@@ -1,0 +1,134 @@
+"""Return-to-go labels, reward transforms and label clipping.
+
+All computations run over the whole flat dataset at once with one compiled reverse scan
+(:func:`backward_induction`), which the SUPERB relabelling in :mod:`superb.augment` shares:
+a Monte-Carlo return-to-go is the same recursion with no proposals.
+
+End of an episode. A *terminal* last step is followed by nothing: its return is its reward.
+A *timeout* last step was cut short: the state after it still has a value, and the return
+takes ``timeout_value`` for it, discounted. With AntMaze-style ``r - 1`` rewards an agent that
+never reaches the goal earns exactly the floor ``-1 / (1 - gamma)``, the natural
+``timeout_value`` for Monte-Carlo labels; a success state that the dataset marks terminal
+(OGBench's ``masks``) ends with zero.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numba
+import numpy as np
+
+from superb.data import Trajectories
+from superb.errors import SuperbError
+
+__all__ = [
+    "REWARD_TRANSFORMS",
+    "backward_induction",
+    "clip_labels",
+    "floor_value",
+    "return_to_go",
+    "transform_rewards",
+]
+
+RewardTransform = Literal["identity", "antmaze"]
+REWARD_TRANSFORMS: tuple[str, ...] = ("identity", "antmaze")
+
+
+@numba.njit(cache=True, nogil=True)
+def _reverse_scan(rewards, next_proposals, is_last, tails, gamma):  # pragma: no cover - numba
+    n = rewards.shape[0]
+    labels = np.empty(n, dtype=np.float64)
+    ret = 0.0
+    for i in range(n - 1, -1, -1):
+        if is_last[i]:
+            ret = rewards[i] + gamma * tails[i]
+        else:
+            ret = rewards[i] + gamma * max(ret, next_proposals[i])
+        labels[i] = ret
+    return labels
+
+
+def backward_induction(
+    rewards: np.ndarray,
+    next_proposals: np.ndarray,
+    is_last: np.ndarray,
+    tails: np.ndarray,
+    gamma: float,
+) -> np.ndarray:
+    """The segment-wise reverse scan behind every label in this package.
+
+    For a step ``i`` inside an episode: ``label_i = r_i + gamma * max(label_{i+1}, p_i)``,
+    where ``p_i = next_proposals[i]`` is a proposed return for the state step ``i`` leads to.
+    For an episode's last step: ``label_i = r_i + gamma * tails[i]``.
+
+    This equals Appendix B.1's ``max(r_i + gamma ret_{i+1}, r_i + gamma p_{i+1})`` bit for bit
+    (``x -> r + gamma x`` is monotone, and so is its floating-point rounding). With every
+    proposal ``-inf`` it is the plain discounted return-to-go. Returns float64 labels.
+    """
+    return _reverse_scan(
+        np.ascontiguousarray(rewards, dtype=np.float64),
+        np.ascontiguousarray(next_proposals, dtype=np.float64),
+        np.ascontiguousarray(is_last, dtype=np.bool_),
+        np.ascontiguousarray(tails, dtype=np.float64),
+        float(gamma),
+    )
+
+
+def check_gamma(gamma: float) -> float:
+    if not 0.0 < gamma <= 1.0:
+        raise SuperbError(f"gamma must be in (0, 1], got {gamma}")
+    return float(gamma)
+
+
+def transform_rewards(rewards: np.ndarray, transform: RewardTransform | str) -> np.ndarray:
+    """Apply a named reward transform: ``identity`` or ``antmaze`` (``r - 1``, as IQL does)."""
+    rewards = np.asarray(rewards, dtype=np.float64)
+    if transform == "identity":
+        return rewards
+    if transform == "antmaze":
+        return rewards - 1.0
+    raise SuperbError(f"unknown reward transform '{transform}' (choose from {REWARD_TRANSFORMS})")
+
+
+def floor_value(gamma: float, min_reward: float = -1.0) -> float:
+    """The return of earning ``min_reward`` forever: ``min_reward / (1 - gamma)``.
+
+    For ``r - 1`` rewards this is the value of never reaching the goal, the least return any
+    state can have. ``-inf`` when ``gamma == 1`` and ``min_reward < 0``.
+    """
+    gamma = check_gamma(gamma)
+    if gamma == 1.0:
+        return -np.inf if min_reward < 0 else (np.inf if min_reward > 0 else 0.0)
+    return float(min_reward / (1.0 - gamma))
+
+
+def return_to_go(
+    data: Trajectories,
+    gamma: float,
+    *,
+    rewards: np.ndarray | None = None,
+    timeout_value: float = 0.0,
+) -> np.ndarray:
+    """Discounted Monte-Carlo return-to-go of every step of every episode (float64).
+
+    ``rewards`` overrides ``data.rewards`` (for transformed rewards). A timed-out episode
+    continues with ``timeout_value`` after its last step (discounted once more); a terminal
+    one with zero. ``timeout_value=0`` is the paper's plain sum.
+    """
+    gamma = check_gamma(gamma)
+    if not np.isfinite(timeout_value):
+        raise SuperbError(f"timeout_value must be finite, got {timeout_value}")
+    rewards = data.rewards if rewards is None else rewards
+    if len(rewards) != data.num_steps:
+        raise SuperbError(f"rewards have {len(rewards)} steps, the dataset {data.num_steps}")
+    tails = np.where(data.timeouts, timeout_value, 0.0)
+    no_proposals = np.full(data.num_steps, -np.inf)
+    return backward_induction(rewards, no_proposals, data.is_last, tails, gamma)
+
+
+def clip_labels(labels: np.ndarray, low: float = -np.inf, high: float = np.inf) -> np.ndarray:
+    """Clip return labels to the feasible range ``[low, high]`` (e.g. ``[-1/(1-gamma), 0]``)."""
+    if low > high:
+        raise SuperbError(f"clip range is empty: low {low} > high {high}")
+    return np.clip(np.asarray(labels, dtype=np.float64), low, high)

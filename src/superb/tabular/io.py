@@ -1,0 +1,90 @@
+"""Read tabular datasets: rows ``(episode, state, action, reward)`` from CSV or JSON.
+
+CSV: a header line naming the columns (any order, extra columns ignored). JSON: a list of
+objects with those keys, or ``{"rows": [...]}``. Rows of one episode are contiguous and in
+time order; its last row ends in a terminal state. States and actions are any labels.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+
+from superb.errors import DataError
+from superb.tabular.core import TabularDataset
+
+__all__ = ["COLUMNS", "read_tabular"]
+
+COLUMNS = ("episode", "state", "action", "reward")
+
+
+def _rows_from_csv(text: str) -> list[dict[str, object]]:
+    reader = csv.DictReader(text.splitlines())
+    if reader.fieldnames is None:
+        raise DataError("rows", "the file is empty")
+    fields = [f.strip() for f in reader.fieldnames]
+    for column in COLUMNS:
+        if column not in fields:
+            raise DataError(column, f"missing column (the header has: {', '.join(fields)})")
+    return [{k.strip(): v for k, v in row.items() if k is not None} for row in reader]
+
+
+def _rows_from_json(text: str) -> list[dict[str, object]]:
+    try:
+        payload = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise DataError("rows", f"not valid JSON ({error.msg} at line {error.lineno})") from None
+    if isinstance(payload, dict):
+        payload = payload.get("rows")
+    if not isinstance(payload, list):
+        raise DataError("rows", 'expected a list of row objects or {"rows": [...]}')
+    for i, row in enumerate(payload):
+        if not isinstance(row, dict):
+            raise DataError("rows", f"row {i} is not an object")
+    return payload
+
+
+def read_tabular(path: str | os.PathLike[str]) -> TabularDataset:
+    """Read and validate a tabular dataset; errors name the file, the field and the row."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise DataError("file", f"cannot read: {error.strerror}", str(path)) from None
+    except UnicodeDecodeError:
+        raise DataError("file", "not a UTF-8 text file", str(path)) from None
+    try:
+        if not text.strip():
+            raise DataError("rows", "the file is empty")
+        is_json = path.suffix.lower() == ".json" or text.lstrip()[:1] in "[{"
+        rows = _rows_from_json(text) if is_json else _rows_from_csv(text)
+        if not rows:
+            raise DataError("rows", "the file has no rows")
+        columns: dict[str, list[object]] = {c: [] for c in COLUMNS}
+        for i, row in enumerate(rows):
+            for column in COLUMNS:
+                value = row.get(column)
+                if value is None or (isinstance(value, str) and not value.strip()):
+                    raise DataError(column, f"row {i}: missing value")
+                columns[column].append(value)
+            columns["reward"][-1] = _number(columns["reward"][-1], i)
+        return TabularDataset.from_rows(
+            columns["episode"], columns["state"], columns["action"], columns["reward"]
+        )
+    except DataError as error:
+        raise error.with_source(str(path)) from None
+
+
+def _number(value: object, row: int) -> float:
+    if isinstance(value, bool):
+        raise DataError("reward", f"row {row}: {value!r} is not a number")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise DataError("reward", f"row {row}: {value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise DataError("reward", f"row {row}: {value!r} is not finite")
+    return number
