@@ -12,6 +12,7 @@ import typer
 
 from superb.errors import SuperbError
 from superb.tables import markdown_table
+from superb.tabular.core import TabularDataset, TabularResult
 
 app = typer.Typer(
     help="Offline RL via supervised learning with SUPERB return augmentation.",
@@ -32,7 +33,7 @@ def _emit_json(payload: dict[str, object]) -> None:
     typer.echo(json.dumps(payload, indent=2))
 
 
-def _label_table(dataset, result) -> str:
+def _label_table(dataset: TabularDataset, result: TabularResult) -> str:
     headers = [
         "episode",
         "state",
@@ -55,7 +56,7 @@ def _label_table(dataset, result) -> str:
     return markdown_table(headers, rows)
 
 
-def _rows_json(dataset, result) -> list[dict[str, object]]:
+def _rows_json(dataset: TabularDataset, result: TabularResult) -> list[dict[str, object]]:
     episode_of_step = dataset.trajectories.episode_ids
     return [
         {
@@ -69,7 +70,7 @@ def _rows_json(dataset, result) -> list[dict[str, object]]:
     ]
 
 
-def _max_label_per_state(dataset, result, state: str) -> list[float]:
+def _max_label_per_state(dataset: TabularDataset, result: TabularResult, state: str) -> list[float]:
     at_state = dataset.states == dataset.state_names.index(state)
     return [float(labels[at_state].max()) for labels in result.labels]
 

@@ -1,0 +1,143 @@
+"""The toy commands' acceptance outputs and their handling of bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from superb.cli import main
+
+
+def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    out, err = capsys.readouterr()
+    return int(info.value.code or 0), out, err
+
+
+def run_json(args: list[str], capsys: pytest.CaptureFixture[str]) -> dict:
+    code, out, err = run_cli([*args, "--json"], capsys)
+    assert code == 0, err
+    return json.loads(out)
+
+
+def test_figure1_json(capsys: pytest.CaptureFixture[str]) -> None:
+    payload = run_json(["toy", "figure1"], capsys)
+    mc_at_s0 = [row["labels"][0] for row in payload["rows"] if row["state"] == "s0"]
+    assert max(mc_at_s0) == 15.0
+    assert payload["max_label_at_s0"][:2] == [15.0, 20.0]
+    path = {(p["state"], p["action"]): p["labels"] for p in payload["optimal_path"]}
+    assert path[("s0", "left")][1] == 20.0
+    assert path[("s1", "to-s3")][1] == 15.0
+    assert path[("s3", "to-s4")][1] == 10.0
+
+
+def test_necessity_json(capsys: pytest.CaptureFixture[str]) -> None:
+    payload = run_json(["toy", "necessity", "--n", "4"], capsys)
+    assert payload["first_optimal_iteration"] == 4
+    assert payload["best_start_label"] == [1.0, 2.0, 3.0, 4.0, 5.0, 5.0]
+
+
+def test_chain_json(capsys: pytest.CaptureFixture[str]) -> None:
+    payload = run_json(["toy", "chain", "--length", "5", "--branching", "3"], capsys)
+    assert payload["coverage"][-1] == 1.0
+    assert payload["represented"] == [3, 27, 99, 195, 243]
+    assert all(a < b for a, b in zip(payload["coverage"], payload["coverage"][1:], strict=False))
+
+
+def test_samples_writes_csv_and_png(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "samples"
+    code, text, err = run_cli(
+        [
+            "toy",
+            "samples",
+            "--length",
+            "3",
+            "--branching",
+            "2",
+            "--seeds",
+            "2",
+            "--max-episodes",
+            "4",
+            "--out",
+            str(out),
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    rows = list(csv.DictReader((out / "samples.csv").open()))
+    assert len(rows) == 2 * 3  # 2 seeds x sizes 1, 2, 4
+    assert (out / "samples.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(out.glob(".*tmp*"))  # no temporary files left behind
+    assert "Monte-Carlo error" in text
+
+
+def test_run_on_user_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "rows.csv"
+    path.write_text(
+        "episode,state,action,reward\n"
+        "a,x,go,1\na,y,go,1\n"  # a: x -> y (end): labels 2, 1
+        "b,y,stay,0\nb,z,go,5\n"  # b: y -> z (end): labels 5, 5
+    )
+    payload = run_json(["toy", "run", str(path), "--iterations", "1"], capsys)
+    labels = [row["labels"] for row in payload["rows"]]
+    # iteration 1: a at x = 1 + V(y) = 1 + max(1, 5) = 6
+    assert labels == [[2.0, 6.0], [1.0, 1.0], [5.0, 5.0], [5.0, 5.0]]
+    json_path = tmp_path / "rows.json"
+    json_path.write_text(
+        json.dumps({"rows": [{"episode": 0, "state": "x", "action": 0, "reward": 1.5}]})
+    )
+    payload = run_json(["toy", "run", str(json_path)], capsys)
+    assert payload["rows"][0]["labels"] == [1.5, 1.5]
+
+
+BAD_FILES = [
+    ("missing.csv", "episode,state,reward\n0,a,1\n", "field 'action': missing column"),
+    (
+        "nonnumeric.csv",
+        "episode,state,action,reward\n0,a,b,abc\n",
+        "field 'reward': row 0: 'abc' is not a number",
+    ),
+    ("empty.csv", "", "field 'rows': the file is empty"),
+    ("header-only.csv", "episode,state,action,reward\n", "field 'rows': the file has no rows"),
+    ("blank-value.csv", "episode,state,action,reward\n0,,b,1\n", "field 'state': row 0: missing"),
+    ("nan.csv", "episode,state,action,reward\n0,a,b,nan\n", "field 'reward': row 0: 'nan' is not"),
+    ("broken.json", '[{"episode": 1,', "field 'rows': not valid JSON"),
+    (
+        "scattered.csv",
+        "episode,state,action,reward\n0,a,b,1\n1,a,b,1\n0,a,b,1\n",
+        "field 'episode': episode '0' rows are not contiguous",
+    ),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "message"), BAD_FILES, ids=[b[0] for b in BAD_FILES])
+def test_bad_input_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, text: str, message: str
+) -> None:
+    path = tmp_path / name
+    path.write_text(text)
+    code, _out, err = run_cli(["toy", "run", str(path)], capsys)
+    assert code == 2
+    assert err.count("\n") == 1, err
+    assert err.startswith(f"superb: error: {path}: "), err
+    assert message in err, err
+
+
+def test_missing_file_and_real_process(tmp_path: Path) -> None:
+    """A real process: exit code 2, one line on stderr, no traceback."""
+    result = subprocess.run(
+        [sys.executable, "-m", "superb.cli", "toy", "run", str(tmp_path / "nope.csv")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert result.stderr.strip().count("\n") == 0
+    assert "nope.csv: field 'file': cannot read" in result.stderr

@@ -1,0 +1,91 @@
+"""Return-to-go, reward transforms, floors and clipping against plain per-episode loops."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from superb.data import Trajectories
+from superb.errors import SuperbError
+from superb.returns import clip_labels, floor_value, return_to_go, transform_rewards
+from tests.conftest import random_dataset
+
+
+def naive_return_to_go(data: Trajectories, gamma: float, timeout_value: float) -> np.ndarray:
+    """One episode at a time, one step at a time: G_t = r_t + gamma G_{t+1}."""
+    out = []
+    for episode in data.episodes():
+        g = timeout_value if episode.timeouts[-1] else 0.0
+        labels = []
+        for r in episode.rewards[::-1]:
+            g = float(r) + gamma * g
+            labels.append(g)
+        out.extend(labels[::-1])
+    return np.array(out)
+
+
+def test_hand_computed_terminal_and_timeout() -> None:
+    data = Trajectories.from_arrays(
+        observations=np.zeros((5, 1)),
+        actions=np.zeros(5),
+        rewards=np.array([1.0, 2.0, 3.0, 4.0, 5.0]),
+        terminals=np.array([0, 0, 1, 0, 0]),
+        timeouts=np.array([0, 0, 0, 0, 1]),
+    )
+    labels = return_to_go(data, 0.5, timeout_value=-10.0)
+    # terminal episode: 3; 2 + 0.5*3; 1 + 0.5*3.5 -- timeout: 5 + 0.5*(-10); 4 + 0.5*0
+    np.testing.assert_allclose(labels, [2.75, 3.5, 3.0, 4.0, 0.0])
+    np.testing.assert_allclose(return_to_go(data, 1.0), [6.0, 5.0, 3.0, 9.0, 5.0])
+
+
+def test_floor_is_the_value_of_never_reaching_the_goal() -> None:
+    gamma = 0.99
+    floor = floor_value(gamma)
+    assert floor == pytest.approx(-100.0)
+    rng = np.random.default_rng(1)
+    data = random_dataset(rng, [3, 50, 1], timeout_fraction=1.0)
+    rewards = transform_rewards(np.zeros(data.num_steps), "antmaze")  # never at the goal
+    labels = return_to_go(data, gamma, rewards=rewards, timeout_value=floor)
+    np.testing.assert_allclose(labels, floor, rtol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    lengths=st.lists(st.integers(1, 12), min_size=1, max_size=12),
+    gamma=st.floats(0.05, 1.0),
+    timeout_value=st.floats(-50, 50),
+    seed=st.integers(0, 2**31),
+)
+def test_matches_naive_loop(
+    lengths: list[int], gamma: float, timeout_value: float, seed: int
+) -> None:
+    data = random_dataset(np.random.default_rng(seed), lengths)
+    expected = naive_return_to_go(data, gamma, timeout_value)
+    np.testing.assert_allclose(
+        return_to_go(data, gamma, timeout_value=timeout_value), expected, rtol=1e-12, atol=1e-12
+    )
+
+
+def test_transforms_and_clipping() -> None:
+    np.testing.assert_array_equal(transform_rewards(np.array([0, 1]), "antmaze"), [-1.0, 0.0])
+    np.testing.assert_array_equal(transform_rewards(np.array([0, 1]), "identity"), [0.0, 1.0])
+    with pytest.raises(SuperbError, match="unknown reward transform 'x'"):
+        transform_rewards(np.zeros(2), "x")
+    np.testing.assert_array_equal(
+        clip_labels(np.array([-500.0, -3.0, 2.0]), -333.0, 0.0), [-333.0, -3.0, 0.0]
+    )
+    with pytest.raises(SuperbError, match="clip range is empty"):
+        clip_labels(np.zeros(1), 1.0, 0.0)
+
+
+def test_bad_gamma_and_rewards() -> None:
+    data = random_dataset(np.random.default_rng(0), [2])
+    for gamma in (0.0, 1.5, -0.1):
+        with pytest.raises(SuperbError, match="gamma must be in"):
+            return_to_go(data, gamma)
+    with pytest.raises(SuperbError, match="rewards have 3 steps"):
+        return_to_go(data, 0.9, rewards=np.zeros(3))
+    with pytest.raises(SuperbError, match="timeout_value must be finite"):
+        return_to_go(data, 1.0, timeout_value=floor_value(1.0))
