@@ -13,8 +13,9 @@ which return computations may bootstrap). When a step is flagged both, terminal 
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -85,6 +86,8 @@ class Trajectories:
     episode_starts: np.ndarray
     next_observations: np.ndarray | None = None
     extras: Mapping[str, np.ndarray] = field(default_factory=dict)
+    # JSON-able facts about where the data came from (format, source, boundary repairs, ...).
+    metadata: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("observations", "actions", "rewards", "terminals", "timeouts"):
@@ -94,6 +97,7 @@ class Trajectories:
             object.__setattr__(self, "next_observations", _frozen(self.next_observations))
         extras = {key: _frozen(value) for key, value in self.extras.items()}
         object.__setattr__(self, "extras", MappingProxyType(extras))
+        object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -108,6 +112,7 @@ class Trajectories:
         next_observations: np.ndarray | None = None,
         episode_starts: np.ndarray | None = None,
         extras: Mapping[str, np.ndarray] | None = None,
+        metadata: Mapping[str, Any] | None = None,
     ) -> Trajectories:
         """Validate arrays and build a dataset.
 
@@ -189,6 +194,7 @@ class Trajectories:
             episode_starts=starts,
             next_observations=next_observations,
             extras=extras,
+            metadata=metadata or {},
         )
 
     # ----------------------------------------------------------------- shape facts
@@ -238,6 +244,7 @@ class Trajectories:
             if self.next_observations is None
             else self.next_observations[part],
             extras={key: value[part] for key, value in self.extras.items()},
+            metadata=self.metadata,
         )
 
     def episodes(self) -> Iterator[Trajectories]:
@@ -260,3 +267,31 @@ class Trajectories:
         else:
             successors[last] = self.observations[last]
         return successors
+
+    # ----------------------------------------------------------------- transforms
+    def with_metadata(self, **facts: Any) -> Trajectories:
+        """The same data with ``facts`` added to its metadata."""
+        return replace(self, metadata={**self.metadata, **facts})
+
+    def with_rewards(self, rewards: np.ndarray) -> Trajectories:
+        """The same data with other rewards (validated)."""
+        rewards = _check_numeric("rewards", rewards, (1,))
+        if rewards.shape[0] != self.num_steps:
+            raise DataError("rewards", f"has {rewards.shape[0]} steps, expected {self.num_steps}")
+        return replace(self, rewards=rewards.astype(np.float64, copy=False))
+
+    def terminate_at(self, steps: np.ndarray) -> Trajectories:
+        """Make every step in the boolean mask ``steps`` terminal, splitting episodes there.
+
+        The rest of an episode after such a step becomes an episode of its own. This is how a
+        success state that ends the task (OGBench's ``masks``) is represented: nothing after it
+        counts towards its return.
+        """
+        steps = np.asarray(steps, dtype=bool)
+        if steps.shape != (self.num_steps,):
+            raise DataError("terminals", f"mask must have shape ({self.num_steps},)")
+        terminals = self.terminals | steps
+        timeouts = self.timeouts & ~terminals
+        cut = np.flatnonzero(steps[:-1]) + 1
+        starts = np.union1d(self.episode_starts, cut).astype(np.int64)
+        return replace(self, terminals=terminals, timeouts=timeouts, episode_starts=starts)

@@ -1,0 +1,190 @@
+"""Minari datasets on local disk: read (needs ``minari``) and write (needs ``minari[create]``).
+
+A dataset is named by an id (``D4RL/pointmaze/umaze-v2``), resolved under
+``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``, or by a path to its folder (the one
+holding ``data/metadata.json``, or the ``data`` folder itself). Nothing is downloaded.
+
+Minari episodes hold ``T + 1`` observations for ``T`` steps: the last one becomes the final
+step's ``next_observations``. Dict observations are reduced to their ``observation`` entry
+when they have one (goal keys are dropped: the tasks here are single-task), otherwise their
+entries are concatenated in key order. Per-step ``infos`` become extras ``infos/<key>``; those
+with ``T + 1`` entries keep the first ``T`` (each accompanies the observation it follows).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from superb.data.trajectories import Trajectories
+from superb.errors import DataError, SuperbError
+
+__all__ = ["minari_root", "read_minari", "resolve_minari", "write_minari"]
+
+
+def minari_root() -> Path:
+    return Path(os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")).expanduser()
+
+
+def resolve_minari(name_or_path: str | os.PathLike[str]) -> Path | None:
+    """The ``data`` folder of a local Minari dataset, or None when there is none."""
+    candidates = [Path(name_or_path), minari_root() / str(name_or_path)]
+    for candidate in candidates:
+        for folder in (candidate / "data", candidate):
+            if (folder / "metadata.json").is_file():
+                return folder
+    return None
+
+
+def _flat_observations(observations: object, source: str) -> np.ndarray:
+    if isinstance(observations, dict):
+        if "observation" in observations:
+            return _flat_observations(observations["observation"], source)
+        parts = [_flat_observations(observations[k], source) for k in sorted(observations)]
+        return np.concatenate([p.reshape(p.shape[0], -1) for p in parts], axis=1)
+    if isinstance(observations, (tuple, list)):
+        parts = [_flat_observations(p, source) for p in observations]
+        return np.concatenate([p.reshape(p.shape[0], -1) for p in parts], axis=1)
+    array = np.asarray(observations)
+    return array.reshape(array.shape[0], -1) if array.ndim == 1 else array
+
+
+def read_minari(name_or_path: str | os.PathLike[str]) -> Trajectories:
+    """Read a local Minari dataset into :class:`Trajectories`."""
+    source = str(name_or_path)
+    folder = resolve_minari(name_or_path)
+    if folder is None:
+        if Path(source).is_dir():
+            raise DataError("metadata.json", "missing: not a Minari dataset folder", source)
+        raise DataError(
+            "dataset", f"no local Minari dataset '{source}' (looked under {minari_root()})"
+        )
+    try:
+        import minari
+    except ImportError:
+        raise SuperbError("reading Minari datasets needs the 'minari' package") from None
+    try:
+        dataset = minari.MinariDataset(folder)
+        episodes = list(dataset.iterate_episodes())
+    except Exception as error:  # minari raises many kinds on malformed folders
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise DataError("dataset", f"Minari cannot read it: {message}", str(folder)) from None
+    if not episodes:
+        raise DataError("episodes", "the dataset has no episodes", str(folder))
+    parts: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("obs", "next", "actions", "rewards", "terminals", "timeouts")
+    }
+    info_parts: dict[str, list[np.ndarray]] = {}
+    for episode in episodes:
+        obs = _flat_observations(episode.observations, str(folder))
+        steps = len(episode.rewards)
+        if obs.shape[0] != steps + 1:
+            raise DataError(
+                "observations",
+                f"episode {episode.id} has {obs.shape[0]} observations for {steps} steps "
+                "(Minari stores T + 1)",
+                str(folder),
+            )
+        parts["obs"].append(obs[:-1])
+        parts["next"].append(obs[1:])
+        parts["actions"].append(np.asarray(episode.actions).reshape(steps, -1))
+        parts["rewards"].append(np.asarray(episode.rewards, dtype=np.float64))
+        parts["terminals"].append(np.asarray(episode.terminations, dtype=bool))
+        truncations = np.asarray(episode.truncations, dtype=bool).copy()
+        if steps and not (truncations[-1] or episode.terminations[-1]):
+            truncations[-1] = True  # the recording stopped there
+        parts["timeouts"].append(truncations)
+        for key, value in (episode.infos or {}).items():
+            value = np.asarray(value)
+            if value.dtype.kind in "biuf" and value.ndim >= 1 and value.shape[0] >= steps:
+                info_parts.setdefault(key, []).append(value[:steps])
+    extras = {
+        f"infos/{k}": np.concatenate(v) for k, v in info_parts.items() if len(v) == len(episodes)
+    }
+    actions = np.concatenate(parts["actions"])
+    if actions.shape[1] == 1 and np.asarray(episodes[0].actions).ndim == 1:
+        actions = actions[:, 0]
+    lengths = [len(r) for r in parts["rewards"]]
+    try:
+        return Trajectories.from_arrays(
+            observations=np.concatenate(parts["obs"]),
+            actions=actions,
+            rewards=np.concatenate(parts["rewards"]),
+            terminals=np.concatenate(parts["terminals"]),
+            timeouts=np.concatenate(parts["timeouts"]),
+            next_observations=np.concatenate(parts["next"]),
+            episode_starts=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+            extras=extras,
+            metadata={"format": "minari", "source": str(folder)},
+        )
+    except DataError as error:
+        raise error.with_source(str(folder)) from None
+
+
+def write_minari(path: str | os.PathLike[str], data: Trajectories, dataset_id: str) -> None:
+    """Write ``data`` as a Minari dataset folder at ``path`` (needs ``minari[create]``).
+
+    Observations and actions are written as Box spaces; extras named ``infos/<key>`` become
+    per-step infos (padded to ``T + 1`` entries with the last value).
+    """
+    try:
+        import gymnasium as gym
+        import minari
+        from minari.data_collector.episode_buffer import EpisodeBuffer
+    except ImportError:
+        raise SuperbError("writing Minari datasets needs 'minari[create]'") from None
+    target = Path(path)
+    if target.exists():
+        raise SuperbError(f"{target} exists; remove it first")
+    successors = data.successor_observations()
+    buffers = []
+    for e in range(data.num_episodes):
+        lo, hi = int(data.episode_starts[e]), int(data.episode_starts[e + 1])
+        infos = {
+            key.removeprefix("infos/"): np.concatenate([value[lo:hi], value[hi - 1 : hi]])
+            for key, value in data.extras.items()
+            if key.startswith("infos/")
+        }
+        buffers.append(
+            EpisodeBuffer(
+                id=e,
+                observations=np.concatenate([data.observations[lo:hi], successors[hi - 1 : hi]]),
+                actions=np.asarray(data.actions[lo:hi]),
+                rewards=np.asarray(data.rewards[lo:hi]),
+                terminations=np.asarray(data.terminals[lo:hi]),
+                truncations=np.asarray(data.timeouts[lo:hi]),
+                infos=infos or None,
+            )
+        )
+
+    def box(array: np.ndarray) -> gym.spaces.Box:
+        return gym.spaces.Box(-np.inf, np.inf, array.shape[1:], array.dtype)
+
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    with tempfile.TemporaryDirectory(dir=target.parent if target.parent.exists() else None) as tmp:
+        os.environ["MINARI_DATASETS_PATH"] = tmp
+        try:
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                minari.create_dataset_from_buffers(
+                    dataset_id,
+                    buffers,
+                    observation_space=box(data.observations),
+                    action_space=box(np.asarray(data.actions).reshape(data.num_steps, -1))
+                    if np.asarray(data.actions).ndim == 2
+                    else gym.spaces.Box(-np.inf, np.inf, (), data.actions.dtype),
+                    data_format="hdf5",
+                )
+        finally:
+            if previous is None:
+                os.environ.pop("MINARI_DATASETS_PATH", None)
+            else:
+                os.environ["MINARI_DATASETS_PATH"] = previous
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(Path(tmp) / dataset_id), str(target))

@@ -1,0 +1,182 @@
+"""OGBench ``.npz`` files (datasets and their ``-val.npz`` validation splits): read and write.
+
+OGBench's raw layout stores, per trajectory, every observation *including the last one*:
+``observations, actions, terminals`` (``terminals`` marks each trajectory's last entry) plus
+``qpos, qvel`` (and ``button_states``) describing each observation. Like OGBench's own
+``load_dataset``, reading drops each trajectory's last entry, whose observation becomes the
+previous step's ``next_observations``; a trajectory of ``T + 1`` entries gives ``T`` steps,
+and it ends in a timeout (OGBench's ``terminals`` mark the time limit, not a terminal state).
+
+OGBench files carry no rewards: the tasks are goal-conditioned. :func:`singletask_relabel`
+computes a single task's rewards as OGBench's ``relabel_dataset`` does for the locomotion
+mazes: ``success - 1`` from the agent's ``qpos`` xy against the task's goal, with success
+states marked terminal (OGBench's ``masks = 1 - success``). Files written by this package add a
+``rewards`` array (OGBench's loader ignores it) so that rewards survive a round trip.
+
+Loading never executes code from a file (``allow_pickle=False``).
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from superb.atomic import atomic_path
+from superb.data.trajectories import Trajectories
+from superb.errors import DataError
+
+__all__ = ["read_ogbench", "singletask_relabel", "write_ogbench"]
+
+RAW_KEYS = ("observations", "actions", "terminals")
+PER_STATE = ("qpos", "qvel", "button_states")
+
+
+def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise DataError("file", "no such file", str(path)) from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError):
+        raise DataError(
+            "file", "not a readable .npz archive (truncated or corrupt)", str(path)
+        ) from None
+    arrays = {}
+    with archive:
+        for key in archive.files:
+            try:
+                arrays[key] = archive[key]
+            except ValueError:
+                raise DataError(
+                    key, "holds pickled Python objects; refusing to load them", str(path)
+                ) from None
+            except (OSError, zipfile.BadZipFile, EOFError):
+                raise DataError(key, "cannot be read (truncated file?)", str(path)) from None
+    return arrays
+
+
+def read_ogbench(path: str | os.PathLike[str], *, require_rewards: bool = False) -> Trajectories:
+    """Read an OGBench ``.npz`` into :class:`Trajectories` (per-state arrays as extras).
+
+    Without a ``rewards`` array the rewards are zeros and ``metadata['has_rewards']`` is False;
+    use :func:`singletask_relabel` to give them a task (or ``require_rewards`` to fail).
+    """
+    path = Path(path)
+    arrays = _load_npz(path)
+    try:
+        for key in RAW_KEYS:
+            if key not in arrays:
+                raise DataError(key, "missing")
+        observations = arrays["observations"]
+        if observations.ndim < 2 or observations.shape[0] == 0:
+            raise DataError(
+                "observations",
+                f"must be a non-empty (steps, dim) array, found shape {observations.shape}",
+            )
+        n = observations.shape[0]
+        for key, value in arrays.items():
+            if value.ndim == 0 or value.shape[0] != n:
+                raise DataError(
+                    key, f"has {value.shape[:1] or 'no'} entries, expected {n} (as 'observations')"
+                )
+        ends = arrays["terminals"]
+        if ends.dtype.kind not in "biuf" or not np.isin(ends, (0, 1)).all():
+            raise DataError("terminals", "must be boolean or 0/1")
+        ends = ends.astype(bool)
+        if not ends[-1]:
+            raise DataError("terminals", "the last entry must end a trajectory")
+        keep = ~ends  # each trajectory's last entry only supplies the next observation
+        if not keep.any():
+            raise DataError("terminals", "every trajectory has a single entry (no transitions)")
+        starts_of_next = np.concatenate([[False], keep[:-1]])
+        if (ends & ~starts_of_next).any():
+            i = int(np.flatnonzero(ends & ~starts_of_next)[0])
+            raise DataError("terminals", f"trajectory ending at entry {i} has no transition")
+        has_rewards = "rewards" in arrays
+        rewards = arrays["rewards"][keep] if has_rewards else np.zeros(int(keep.sum()))
+        if require_rewards and not has_rewards:
+            raise DataError("rewards", "missing: OGBench files need a task to compute rewards")
+        last_kept = np.concatenate([ends[1:], [True]])[keep]
+        extras = {
+            key: value[keep]
+            for key, value in arrays.items()
+            if key not in (*RAW_KEYS, "rewards", "next_observations", "masks")
+        }
+        data = Trajectories.from_arrays(
+            observations=observations[keep],
+            actions=arrays["actions"][keep],
+            rewards=rewards,
+            timeouts=last_kept,
+            next_observations=observations[starts_of_next],
+            extras=extras,
+            metadata={"format": "ogbench", "source": str(path), "has_rewards": has_rewards},
+        )
+        if "masks" in arrays:  # written by this package: success states were terminal
+            data = data.terminate_at(arrays["masks"][keep] == 0)
+    except DataError as error:
+        raise error.with_source(str(path)) from None
+    return data
+
+
+def singletask_relabel(
+    data: Trajectories,
+    goal_xy: np.ndarray,
+    goal_tolerance: float,
+    *,
+    success_terminal: bool = True,
+    qpos_key: str = "qpos",
+) -> Trajectories:
+    """Rewards of one locomotion-maze task: ``success - 1`` where the agent's ``qpos`` xy is
+    within ``goal_tolerance`` of ``goal_xy``; with ``success_terminal`` success states end
+    their episode (OGBench's ``masks``)."""
+    if qpos_key not in data.extras:
+        raise DataError(qpos_key, "missing: needed to compute single-task rewards")
+    xy = np.asarray(data.extras[qpos_key])[:, :2]
+    success = np.linalg.norm(xy - np.asarray(goal_xy, dtype=np.float64), axis=1) <= goal_tolerance
+    relabelled = data.with_rewards(success.astype(np.float64) - 1.0)
+    if success_terminal:
+        relabelled = relabelled.terminate_at(success)
+    return relabelled.with_metadata(
+        has_rewards=True,
+        task_goal_xy=[float(v) for v in goal_xy],
+        goal_tolerance=float(goal_tolerance),
+        success_terminal=success_terminal,
+        rewarded_steps=int(success.sum()),
+    )
+
+
+def write_ogbench(path: str | os.PathLike[str], data: Trajectories) -> None:
+    """Write ``data`` in OGBench's raw layout (atomically), plus ``rewards`` and ``masks``.
+
+    Each episode gets one more entry holding its last ``next_observation`` (the last
+    observation when the data has none), a zero action and, for per-state extras, a copy of
+    the last entry. ``masks`` is 0 on terminal steps that are not episode ends of the raw
+    layout, so that reading back restores success-terminal splits.
+    """
+    starts = data.episode_starts
+    last = starts[1:] - 1
+    final_obs = data.successor_observations()[last]
+    # Entry index of every step in the output: step i of episode e moves down by e.
+    positions = np.arange(data.num_steps) + data.episode_ids
+    total = data.num_steps + data.num_episodes
+    end_positions = last + np.arange(data.num_episodes) + 1
+
+    def spread(values: np.ndarray, tail: np.ndarray) -> np.ndarray:
+        out = np.zeros((total, *values.shape[1:]), dtype=values.dtype)
+        out[positions] = values
+        out[end_positions] = tail
+        return out
+
+    arrays = {
+        "observations": spread(data.observations, final_obs),
+        "actions": spread(data.actions, np.zeros_like(data.actions[last])),
+        "terminals": spread(np.zeros(data.num_steps, bool), np.ones(len(last), bool)),
+        "rewards": spread(data.rewards, np.zeros(len(last), data.rewards.dtype)),
+        "masks": spread((~data.terminals).astype(np.float32), np.ones(len(last), np.float32)),
+    }
+    for key, value in data.extras.items():
+        arrays[key] = spread(value, value[last])
+    with atomic_path(path) as tmp, tmp.open("wb") as handle:
+        np.savez_compressed(handle, **arrays)
