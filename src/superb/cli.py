@@ -10,6 +10,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
+from superb.data import Trajectories
 from superb.errors import SuperbError
 from superb.tables import markdown_table
 from superb.tabular.core import TabularDataset, TabularResult
@@ -279,6 +280,137 @@ def toy_run(
         )
         return
     typer.echo(_label_table(dataset, result))
+
+
+data_app = typer.Typer(help="Datasets: list, make, inspect and convert.", no_args_is_help=True)
+app.add_typer(data_app, name="data")
+Size = Annotated[int | None, typer.Option(help="Transitions to generate (default: full size).")]
+Seed = Annotated[int, typer.Option(help="Seed of a generated dataset.")]
+
+
+@data_app.command("list")
+def data_list() -> None:
+    """Every dataset name this project generates, and whether it is cached here."""
+    from superb.data import registry
+
+    rows = []
+    for name in registry.dataset_names():
+        spec = registry.resolve(name)
+        cached = sorted(
+            p.name
+            for p in (registry.cache_dir() / "generated").glob(f"{spec.base_name or name}-n*")
+        )
+        rows.append([name, spec.description, ", ".join(cached) if cached else "not generated"])
+    typer.echo(markdown_table(["name", "what", "cached (size, seed)"], rows))
+    typer.echo(
+        f"\nCache: {registry.cache_dir()} (set SUPERB_DATA to move it). Also readable: D4RL "
+        "files as $SUPERB_DATA/d4rl/NAME.hdf5, OGBench files in ~/.ogbench/data, Minari ids "
+        "under $MINARI_DATASETS_PATH, and any .hdf5/.npz path or Minari folder."
+    )
+
+
+@data_app.command("make")
+def data_make(name: str, size: Size = None, seed: Seed = 0) -> None:
+    """Generate a dataset into the cache (reused when the same name, size and seed exist)."""
+    import time
+
+    from superb.data import registry
+
+    spec = registry.resolve(name)
+    size = size or spec.default_size
+    path = registry.cache_path(spec, size, seed)
+    existed = path.exists()
+    start = time.perf_counter()
+    registry.generate(spec, size, seed)
+    seconds = time.perf_counter() - start
+    data, _ = registry.load(name, size=size, seed=seed)
+    if existed:
+        typer.echo(f"{name}: reused {path}")
+    else:
+        rate = data.num_steps / seconds if seconds > 0 else float("inf")
+        typer.echo(f"{name}: generated {path} in {seconds:.1f} s ({rate:,.0f} transitions/s)")
+    typer.echo(f"{data.num_episodes} episodes, {data.num_steps} transitions")
+
+
+def _dataset_summary(data: Trajectories) -> list[list[object]]:
+    rewards = np.asarray(data.rewards, dtype=np.float64)
+    starts = data.episode_starts[:-1]
+    episode_returns = np.add.reduceat(rewards, starts)
+    lengths = data.episode_lengths
+    distinct = np.unique(rewards)
+    rewarded = rewards > rewards.min()
+    rows: list[list[object]] = [
+        ["episodes", data.num_episodes],
+        ["transitions", data.num_steps],
+        [
+            "episode length (min / mean / max)",
+            f"{lengths.min()} / {lengths.mean():.1f} / {lengths.max()}",
+        ],
+        [
+            "terminal / timeout episode ends",
+            f"{int(data.terminals.sum())} / {int(data.timeouts.sum())}",
+        ],
+        ["observation shape", str(data.observations.shape[1:])],
+        ["action shape", str(data.actions.shape[1:])],
+        [
+            "episode return (min / mean / max)",
+            " / ".join(f"{f(episode_returns):.4g}" for f in (np.min, np.mean, np.max)),
+        ],
+        [
+            "reward (min / mean / max)",
+            f"{rewards.min():.4g} / {rewards.mean():.4g} / {rewards.max():.4g}",
+        ],
+        [
+            "distinct reward values",
+            ", ".join(f"{v:g}" for v in distinct) if distinct.size <= 5 else distinct.size,
+        ],
+        [
+            "rewarded steps (reward above its minimum)",
+            f"{int(rewarded.sum())} ({100 * rewarded.mean():.2f}%)",
+        ],
+        ["boundaries added (obs/next_obs jumps)", data.metadata.get("boundaries_added", 0)],
+    ]
+    for key in ("format", "source", "dataset", "seed", "task_goal_xy", "goal_tolerance"):
+        if key in data.metadata:
+            rows.append([key, data.metadata[key]])
+    if data.extras:
+        rows.append(["extras", ", ".join(sorted(data.extras))])
+    return rows
+
+
+@data_app.command("info")
+def data_info(
+    name_or_path: str, size: Size = None, seed: Seed = 0, as_json: JsonFlag = False
+) -> None:
+    """Episodes, transitions, returns, reward sparsity and boundary repairs of a dataset."""
+    from superb.data import registry
+
+    data, _ = registry.load(name_or_path, size=size, seed=seed, progress=not as_json)
+    rows = _dataset_summary(data)
+    if as_json:
+        _emit_json({str(k): (v if isinstance(v, (int, float, list)) else str(v)) for k, v in rows})
+        return
+    typer.echo(markdown_table(["", name_or_path], rows))
+
+
+@data_app.command("convert")
+def data_convert(
+    source: Annotated[str, typer.Argument(help="Dataset name or file/folder to read.")],
+    target: Annotated[
+        Path, typer.Argument(help="Output: .hdf5 (D4RL), .npz (OGBench) or a folder (Minari).")
+    ],
+    size: Size = None,
+    seed: Seed = 0,
+) -> None:
+    """Convert between D4RL HDF5, OGBench npz and Minari (written atomically)."""
+    from superb.data import registry
+    from superb.data.io import write_dataset
+
+    data, _ = registry.load(source, size=size, seed=seed)
+    fmt = write_dataset(target, data)
+    typer.echo(
+        f"wrote {target} ({fmt}, {data.num_episodes} episodes, {data.num_steps} transitions)"
+    )
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -79,7 +79,9 @@ def read_ogbench(path: str | os.PathLike[str], *, require_rewards: bool = False)
         for key, value in arrays.items():
             if value.ndim == 0 or value.shape[0] != n:
                 raise DataError(
-                    key, f"has {value.shape[:1] or 'no'} entries, expected {n} (as 'observations')"
+                    key,
+                    f"has {value.shape[0] if value.ndim else 'no'} entries, expected {n} "
+                    "(as 'observations')",
                 )
         ends = arrays["terminals"]
         if ends.dtype.kind not in "biuf" or not np.isin(ends, (0, 1)).all():

@@ -1,0 +1,155 @@
+"""D4RL HDF5, OGBench npz and Minari: round trips, boundary repair, relabelling, bad files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from superb.cli import main
+from superb.data import Trajectories
+from superb.data.io import read_dataset, write_dataset
+from superb.data.ogbench_npz import singletask_relabel
+from superb.errors import DataError
+
+BAD = Path(__file__).parent / "data" / "bad"
+FIELDS = (
+    "observations",
+    "actions",
+    "rewards",
+    "terminals",
+    "timeouts",
+    "episode_starts",
+    "next_observations",
+)
+
+
+def consistent_dataset(seed: int = 0, lengths: tuple[int, ...] = (3, 5, 1, 4)) -> Trajectories:
+    """Episodes whose next_observations continue their observations (as real data does)."""
+    rng = np.random.default_rng(seed)
+    n = sum(lengths)
+    states = rng.normal(size=(n + len(lengths), 3)).astype(np.float32)
+    index, successor, start = [], [], 0
+    for length in lengths:
+        index += range(start, start + length)
+        successor += range(start + 1, start + length + 1)
+        start += length + 1
+    ends = np.cumsum(lengths) - 1
+    terminals, timeouts = np.zeros(n, bool), np.zeros(n, bool)
+    terminals[ends[::2]] = True
+    timeouts[ends[1::2]] = True
+    return Trajectories.from_arrays(
+        observations=states[index],
+        actions=rng.uniform(-1, 1, size=(n, 2)).astype(np.float32),
+        rewards=rng.normal(size=n),
+        terminals=terminals,
+        timeouts=timeouts,
+        next_observations=states[successor],
+        extras={"infos/qpos": rng.normal(size=(n, 2))},
+    )
+
+
+@pytest.mark.parametrize("name", ["data.hdf5", "data.npz", "minari-folder"])
+def test_round_trip(tmp_path: Path, name: str) -> None:
+    if name == "minari-folder":
+        pytest.importorskip("minari", reason="minari is not installed")
+        pytest.importorskip("jax", reason="minari[create] needs jax")
+    data = consistent_dataset()
+    path = tmp_path / name
+    write_dataset(path, data)
+    back = read_dataset(path)
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(back, field), getattr(data, field), err_msg=field)
+    np.testing.assert_array_equal(back.extras["infos/qpos"], data.extras["infos/qpos"])
+    assert not list(tmp_path.glob(".*.tmp*")), "temporary file left behind"
+
+
+def test_conversion_chain(tmp_path: Path) -> None:
+    data = consistent_dataset(1)
+    write_dataset(tmp_path / "a.npz", data)
+    write_dataset(tmp_path / "b.hdf5", read_dataset(tmp_path / "a.npz"))
+    back = read_dataset(tmp_path / "b.hdf5")
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(back, field), getattr(data, field), err_msg=field)
+
+
+def test_d4rl_boundary_repair(tmp_path: Path) -> None:
+    """AntMaze-style: the data teleports at steps 3 and 7, the timeout sits at step 5."""
+    n = 10
+    obs = np.arange(n * 2, dtype=np.float32).reshape(n, 2)
+    nxt = obs + 2  # in sync: next_observations[i] == observations[i + 1]
+    nxt[3] = [100, 100]  # jump after step 3
+    nxt[7] = [-50, 9]  # jump after step 7
+    timeouts = np.zeros(n, bool)
+    timeouts[5] = True  # out of sync: nothing happens in the data there
+    path = tmp_path / "antmaze-like.hdf5"
+    with h5py.File(path, "w") as handle:
+        for key, value in {
+            "observations": obs,
+            "next_observations": nxt,
+            "actions": np.zeros((n, 2)),
+            "rewards": np.zeros(n),
+            "terminals": np.zeros(n, bool),
+            "timeouts": timeouts,
+        }.items():
+            handle.create_dataset(key, data=value)
+    data = read_dataset(path)
+    assert data.metadata["boundaries_added"] == 2
+    assert data.episode_starts.tolist() == [0, 4, 6, 8, 10]
+    assert data.timeouts.tolist() == [0, 0, 0, 1, 0, 1, 0, 1, 0, 1]
+    np.testing.assert_array_equal(data.successor_observations()[3], [100, 100])
+
+
+def test_ogbench_layout_and_singletask_relabel(tmp_path: Path) -> None:
+    # Two raw trajectories of 4 entries (3 transitions each); qpos = xy of each observation.
+    xy = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [5, 5], [4, 5], [4.4, 5], [9, 9]], np.float32)
+    raw = {
+        "observations": xy,
+        "actions": np.ones((8, 2), np.float32),
+        "qpos": xy,
+        "terminals": np.array([0, 0, 0, 1, 0, 0, 0, 1], bool),
+    }
+    np.savez(tmp_path / "raw.npz", **raw)
+    data = read_dataset(tmp_path / "raw.npz")
+    assert data.num_steps == 6 and data.episode_starts.tolist() == [0, 3, 6]
+    np.testing.assert_array_equal(data.observations, xy[[0, 1, 2, 4, 5, 6]])
+    np.testing.assert_array_equal(data.next_observations, xy[[1, 2, 3, 5, 6, 7]])
+    assert data.timeouts.tolist() == [0, 0, 1, 0, 0, 1] and not data.terminals.any()
+    assert data.metadata["has_rewards"] is False
+    # Task goal (4, 5), tolerance 0.5: successes at (4, 5) and (4.4, 5) only.
+    task = singletask_relabel(data, np.array([4.0, 5.0]), 0.5)
+    assert task.rewards.tolist() == [-1, -1, -1, -1, 0, 0]
+    # Success states are terminal: episode 2 splits after (4, 5), and (4.4, 5) ends alone.
+    assert task.episode_starts.tolist() == [0, 3, 5, 6]
+    assert task.terminals.tolist() == [0, 0, 0, 0, 1, 1]
+    assert task.metadata["rewarded_steps"] == 2
+    write_dataset(tmp_path / "task.npz", task)  # masks preserve the terminal splits
+    back = read_dataset(tmp_path / "task.npz")
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(back, field), getattr(task, field), err_msg=field)
+
+
+EXPECTED = json.loads((BAD / "EXPECTED.json").read_text())
+
+
+def test_corpus_is_large_enough() -> None:
+    assert len(EXPECTED) >= 15
+    assert {p.name for p in BAD.iterdir()} - {"EXPECTED.json"} == set(EXPECTED)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_bad_file(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    field, message = EXPECTED[name]
+    path = BAD / name
+    with pytest.raises(DataError) as info:
+        read_dataset(path)
+    assert str(info.value) == f"{path}: field '{field}': {info.value.problem}"
+    assert message in info.value.problem
+    with pytest.raises(SystemExit) as exit_info:
+        main(["data", "info", str(path)])
+    _, err = capsys.readouterr()
+    assert exit_info.value.code == 2
+    assert err == f"superb: error: {info.value}\n"
