@@ -13,9 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/superb toy figure1
-	$(BIN)/superb toy necessity --n 4
-	$(BIN)/superb toy chain --length 5 --branching 3
+	$(BIN)/superb run
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
@@ -24,6 +22,8 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/relabel.py
+	$(BIN)/python benchmarks/throughput.py
+	$(BIN)/python benchmarks/generation.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

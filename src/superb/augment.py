@@ -22,15 +22,35 @@ End-of-episode rules (``rule``):
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any, Literal
 
 import numpy as np
 
 from superb.data import Trajectories
 from superb.errors import SuperbError
-from superb.returns import backward_induction, check_gamma
+from superb.returns import (
+    backward_induction,
+    check_gamma,
+    floor_value,
+    return_to_go,
+    transform_rewards,
+)
 
-__all__ = ["END_RULES", "paper_relabel_loop", "relabel"]
+__all__ = [
+    "END_RULES",
+    "LabelSetup",
+    "SuperbResult",
+    "label_setup",
+    "label_statistics",
+    "monte_carlo_labels",
+    "paper_relabel_loop",
+    "policy_training_labels",
+    "relabel",
+    "run_superb",
+    "stage_seed",
+]
 
 EndRule = Literal["paper", "bootstrap"]
 END_RULES: tuple[str, ...] = ("paper", "bootstrap")
@@ -90,3 +110,183 @@ def paper_relabel_loop(
         returns.append(ret)
     returns = list(reversed(returns))
     return returns
+
+
+# --------------------------------------------------------------------------- the SUPERB loop
+@dataclass(frozen=True)
+class LabelSetup:
+    """Everything label computations need besides the dataset: rewards, gamma, rule, range."""
+
+    rewards: np.ndarray  # after the reward transform
+    reward_transform: str
+    gamma: float
+    end_rule: str
+    floor: float  # least feasible return (-inf: none)
+    ceiling: float  # greatest feasible return (inf: none)
+
+
+def label_setup(
+    data: Trajectories,
+    *,
+    gamma: float,
+    reward_transform: str = "identity",
+    end_rule: str = "bootstrap",
+    floor: float | None = None,
+) -> LabelSetup:
+    """Resolve the transformed rewards and the feasible return range ``[floor, ceiling]``.
+
+    Without an explicit ``floor``, the least feasible return is ``min(0, r_min) / (1 - gamma)``
+    (an episode may end, with zero after it, or go on earning the least reward forever) and the
+    greatest ``max(0, r_max) / (1 - gamma)``; for ``r - 1`` rewards that is ``[-1/(1-gamma), 0]``,
+    the paper's AntMaze clipping range.
+    """
+    gamma = check_gamma(gamma)
+    if end_rule not in END_RULES:
+        raise SuperbError(f"unknown end-of-episode rule '{end_rule}' (choose from {END_RULES})")
+    rewards = transform_rewards(data.rewards, reward_transform)
+    low, high = min(0.0, float(rewards.min())), max(0.0, float(rewards.max()))
+    if floor is None:
+        floor = floor_value(gamma, low) if low < 0 else 0.0
+    ceiling = floor_value(gamma, high) if high > 0 else 0.0
+    if end_rule == "bootstrap" and not np.isfinite(floor) and data.timeouts.any():
+        raise SuperbError(
+            "the bootstrap end-of-episode rule needs a finite floor (gamma = 1 with negative "
+            "rewards has none): set labels.floor or labels.end_rule=paper"
+        )
+    return LabelSetup(rewards, reward_transform, gamma, end_rule, float(floor), float(ceiling))
+
+
+def monte_carlo_labels(data: Trajectories, setup: LabelSetup) -> np.ndarray:
+    """Iteration-0 labels: the discounted return-to-go; a timeout continues at the floor under
+    the bootstrap rule and at 0 under the paper rule."""
+    timeout_value = setup.floor if setup.end_rule == "bootstrap" else 0.0
+    return return_to_go(data, setup.gamma, rewards=setup.rewards, timeout_value=timeout_value)
+
+
+def label_statistics(labels: np.ndarray, floor: float) -> dict[str, float]:
+    """Summary of one iteration's labels (for logs and diagnostics)."""
+    q = np.quantile(labels, [0.05, 0.5, 0.95])
+    return {
+        "mean": float(labels.mean()),
+        "min": float(labels.min()),
+        "q05": float(q[0]),
+        "median": float(q[1]),
+        "q95": float(q[2]),
+        "max": float(labels.max()),
+        "above_floor": float(np.mean(labels > floor + 1e-6)) if np.isfinite(floor) else 1.0,
+    }
+
+
+@dataclass(frozen=True)
+class SuperbResult:
+    """Labels and return models of every iteration.
+
+    ``labels[n]`` are the labels after iteration ``n`` (``labels[0]``: Monte-Carlo), and
+    ``models[n]`` is the QRN trained on ``labels[n]``: iteration ``n + 1`` proposes with it,
+    and it is SB(n)'s final model for target selection (Algorithm 1 trains one more QRN on the
+    last labels; the model on ``labels[n]`` is exactly that for a run of ``n`` iterations, so
+    SB(1..N) share one run).
+    """
+
+    labels: tuple[np.ndarray, ...]
+    models: tuple[Any, ...]
+    setup: LabelSetup
+    statistics: tuple[dict[str, float], ...]
+
+    @property
+    def iterations(self) -> int:
+        return len(self.labels) - 1
+
+
+def stage_seed(seed: int, *stage: int) -> int:
+    """An independent 31-bit seed for a pipeline stage, derived from the run's seed."""
+    return int(np.random.SeedSequence([seed, *stage]).generate_state(1)[0] >> 1)
+
+
+def run_superb(
+    data: Trajectories,
+    setup: LabelSetup,
+    qrn_config: Any,
+    *,
+    iterations: int,
+    aggregate: str = "mean",
+    top_k: int = 5,
+    clip_targets: bool = True,
+    seed: int = 0,
+    train_final_model: bool = True,
+    progress: bool = False,
+    load_model: Callable[[int], Any] | None = None,
+    save_model: Callable[[int, Any], None] | None = None,
+) -> SuperbResult:
+    """Algorithm 1: ``iterations`` rounds of (fresh QRN on the current labels, propose a
+    label for every successor state, relabel, keep only the newest labels).
+
+    ``qrn_config`` is a :class:`superb.qrn.QRNConfig`; with ``clip_targets`` its targets and
+    its proposals are clipped to ``[setup.floor, setup.ceiling]``. With ``train_final_model``
+    one more QRN is trained on the last labels (for target selection), so ``models`` has
+    ``iterations + 1`` entries; otherwise ``iterations``. ``load_model(n)`` and
+    ``save_model(n, model)`` let a caller checkpoint the QRNs: a loaded model replaces training
+    (labels follow from models exactly, so a resumed run gives the same labels).
+    """
+    from superb.qrn import propose_labels, train_qrn
+
+    if iterations < 0:
+        raise SuperbError(f"iterations must be >= 0, got {iterations}")
+    if clip_targets:
+        qrn_config = replace(
+            qrn_config,
+            clip_low=setup.floor if np.isfinite(setup.floor) else None,
+            clip_high=setup.ceiling if np.isfinite(setup.ceiling) else None,
+        )
+    observations = np.asarray(data.observations, dtype=np.float32)
+    successors = data.successor_observations().astype(np.float32, copy=False)
+    labels = [monte_carlo_labels(data, setup)]
+    models = []
+    fits = iterations + int(train_final_model)
+    steps = range(fits)
+    if progress:
+        from tqdm.auto import tqdm
+
+        steps = tqdm(steps, desc="SUPERB", unit="QRN")
+    for n in steps:
+        model = load_model(n) if load_model is not None else None
+        if model is None:
+            model = train_qrn(
+                observations, labels[-1], qrn_config, stage_seed(seed, 1, n), progress=progress
+            )
+            if save_model is not None:
+                save_model(n, model)
+        models.append(model)
+        if n == iterations:
+            break
+        proposals = propose_labels(model, successors, aggregate=aggregate, top_k=top_k)
+        if clip_targets:
+            # A return model can extrapolate past the feasible range it was trained in.
+            proposals = np.clip(proposals, setup.floor, setup.ceiling)
+        labels.append(
+            relabel(
+                data,
+                proposals,
+                setup.gamma,
+                rule=setup.end_rule,
+                floor=setup.floor,
+                rewards=setup.rewards,
+            )
+        )
+    statistics = tuple(label_statistics(lab, setup.floor) for lab in labels)
+    return SuperbResult(tuple(labels), tuple(models), setup, statistics)
+
+
+def policy_training_labels(
+    result: SuperbResult, iteration: int, keep_original: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(step indices, labels)`` the policy trains on after ``iteration`` iterations.
+
+    The paper keeps only the newest labels; ``keep_original`` (Table 2's ablation) adds the
+    Monte-Carlo labels as a second copy of every step.
+    """
+    labels = result.labels[iteration]
+    steps = np.arange(labels.size)
+    if keep_original and iteration > 0:
+        return np.concatenate([steps, steps]), np.concatenate([labels, result.labels[0]])
+    return steps, labels

@@ -323,13 +323,23 @@ def data_make(name: str, size: Size = None, seed: Seed = 0) -> None:
     start = time.perf_counter()
     registry.generate(spec, size, seed)
     seconds = time.perf_counter() - start
-    data, _ = registry.load(name, size=size, seed=seed)
+    from superb.data.io import read_dataset
+
+    raw = read_dataset(path)
     if existed:
         typer.echo(f"{name}: reused {path}")
     else:
-        rate = data.num_steps / seconds if seconds > 0 else float("inf")
+        rate = raw.num_steps / seconds if seconds > 0 else float("inf")
         typer.echo(f"{name}: generated {path} in {seconds:.1f} s ({rate:,.0f} transitions/s)")
-    typer.echo(f"{data.num_episodes} episodes, {data.num_steps} transitions")
+    lengths = np.unique(raw.episode_lengths)
+    each = f" of {lengths[0]} steps" if lengths.size == 1 else ""
+    typer.echo(f"{raw.num_episodes} episodes{each}, {raw.num_steps} transitions")
+    if spec.task is not None:
+        data, _ = registry.load(name, size=size, seed=seed)
+        typer.echo(
+            f"task {spec.task}: {data.metadata['rewarded_steps']} rewarded (success) steps, "
+            f"terminal; {data.num_episodes} episodes once split there"
+        )
 
 
 def _dataset_summary(data: Trajectories) -> list[list[object]]:
@@ -411,6 +421,187 @@ def data_convert(
     typer.echo(
         f"wrote {target} ({fmt}, {data.num_episodes} episodes, {data.num_steps} transitions)"
     )
+
+
+# ------------------------------------------------------------------------ the main job
+DEMO_DATASET = "pointmaze-medium-stitch-singletask"
+DEMO_SIZE = 200_000
+QUICK_EPISODES = 20
+
+
+def _int_list(text: str, what: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise SuperbError(f"{what} must be comma-separated integers, got '{text}'") from None
+    if not values:
+        raise SuperbError(f"{what} is empty")
+    return values
+
+
+def _load_config_file(path: Path) -> dict[str, object]:
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise SuperbError(f"{path}: cannot read: {error.strerror}") from None
+    try:
+        if path.suffix == ".toml":
+            import tomllib
+
+            return tomllib.loads(text)
+        if path.suffix in (".yaml", ".yml"):
+            try:
+                import yaml
+            except ImportError:
+                raise SuperbError(f"{path}: YAML configs need PyYAML; use .toml or .json") from None
+            return yaml.safe_load(text) or {}
+        return json.loads(text)
+    except SuperbError:
+        raise
+    except Exception as error:
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise SuperbError(f"{path}: not a valid config file ({first})") from None
+
+
+def _setup_logging(quiet: bool, level: str) -> None:
+    import logging
+
+    numeric = getattr(logging, level.upper(), None)
+    if not isinstance(numeric, int):
+        raise SuperbError(f"unknown log level '{level}' (debug, info, warning, error)")
+    logging.basicConfig(
+        level=logging.WARNING if quiet else numeric, format="%(levelname)s %(message)s"
+    )
+
+
+@app.command("run")
+def run(
+    dataset: Annotated[str, typer.Option(help="Dataset name or path.")] = DEMO_DATASET,
+    methods: Annotated[str, typer.Option(help="Comma list of bc, pbc, rvs, superb, iql.")] = (
+        "bc,rvs,superb"
+    ),
+    iterations: Annotated[str, typer.Option(help="SUPERB iteration counts, e.g. 1,2,3.")] = (
+        "1,2,3"
+    ),
+    seeds: Annotated[int, typer.Option(help="Number of training seeds (0..N-1).")] = 1,
+    preset: Annotated[str, typer.Option(help="quick, paper-antmaze or paper-gym.")] = "quick",
+    config_file: Annotated[
+        Path | None, typer.Option("--config", help="TOML/YAML/JSON file of config fields.")
+    ] = None,
+    overrides: Annotated[
+        list[str] | None, typer.Option("--set", help="Override a field: qrn.epochs=3.")
+    ] = None,
+    data_size: Annotated[
+        int | None, typer.Option(help="Transitions of a generated dataset.")
+    ] = None,
+    data_seed: Annotated[int, typer.Option(help="Seed of a generated dataset.")] = 0,
+    episodes: Annotated[
+        int | None, typer.Option(help="Evaluation episodes (quick: 20, else 100).")
+    ] = None,
+    eval_every: Annotated[int, typer.Option(help="Evaluate every N policy epochs.")] = 0,
+    runs_dir: Annotated[Path, typer.Option(help="Where run directories go.")] = Path("runs"),
+    resume: Annotated[Path | None, typer.Option(help="Continue a run directory.")] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bars, warnings only.")] = False,
+    log_level: Annotated[str, typer.Option(help="debug, info, warning, error.")] = "info",
+) -> None:
+    """The main job: labels, policies and evaluation for every method and seed."""
+    import time
+
+    from superb.config import apply_overrides, config_from_dict, config_to_dict, get_preset
+    from superb.experiment import RunPlan, load_run_config, new_run_dir, run_experiment
+    from superb.report import plot_all, results_table
+
+    _setup_logging(quiet, log_level)
+    start = time.perf_counter()
+    if resume is not None:
+        plan, config = load_run_config(resume)
+        run_dir = resume
+        typer.echo(f"Resuming {run_dir}")
+    else:
+        config = get_preset(preset)
+        file_fields: dict[str, object] = {}
+        if config_file is not None:
+            file_fields = _load_config_file(config_file)
+            merged = config_to_dict(config)
+            for section, values in file_fields.items():
+                if isinstance(values, dict) and isinstance(merged.get(section), dict):
+                    merged[section].update(values)
+                else:
+                    merged[section] = values
+            config = config_from_dict(merged)
+        config = apply_overrides(config, list(overrides or []))
+        is_demo = dataset == DEMO_DATASET and data_size is None
+        plan = RunPlan(
+            dataset=dataset,
+            methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
+            iterations=_int_list(iterations, "--iterations"),
+            seeds=tuple(range(seeds)),
+            data_seed=data_seed,
+            data_size=DEMO_SIZE if is_demo else data_size,
+            eval_episodes=episodes or (QUICK_EPISODES if preset == "quick" else 100),
+            eval_every=eval_every,
+        )
+        run_dir = new_run_dir(runs_dir, dataset)
+        typer.echo(f"Run directory: {run_dir}")
+    if preset == "quick" and resume is None and episodes is None:
+        typer.echo(f"Quick preset: {plan.eval_episodes} evaluation episodes per policy.")
+    results = run_experiment(plan, config, run_dir, progress=not quiet)
+    plots = plot_all([run_dir], run_dir / "plots")
+    typer.echo("")
+    typer.echo(results_table([results]))
+    typer.echo("")
+    for path in plots:
+        typer.echo(f"plot: {path}")
+    typer.echo(f"results: {run_dir / 'results.md'}, {run_dir / 'results.json'}")
+    typer.echo(f"wall time: {time.perf_counter() - start:.0f} s")
+
+
+@app.command("report")
+def report(
+    run_dirs: Annotated[list[Path], typer.Argument(help="Run directories.")],
+    out: Annotated[Path | None, typer.Option(help="Folder for the plots.")] = None,
+) -> None:
+    """A Table-1 style Markdown table over runs, and the plots as PNG."""
+    from superb.report import load_results, plot_all, results_table
+
+    results = [load_results(d) for d in run_dirs]
+    typer.echo(results_table(results))
+    for path in plot_all(list(run_dirs), out or (run_dirs[0] / "plots")):
+        typer.echo(f"plot: {path}")
+
+
+@app.command("augment")
+def augment(
+    source: Annotated[str, typer.Argument(help="Dataset name or file to augment.")],
+    target: Annotated[Path, typer.Argument(help="Output .hdf5, .npz or Minari folder.")],
+    iterations: Annotated[int, typer.Option(help="SUPERB iterations.")] = 1,
+    preset: Annotated[str, typer.Option(help="quick, paper-antmaze or paper-gym.")] = "quick",
+    overrides: Annotated[list[str] | None, typer.Option("--set", help="qrn.epochs=3")] = None,
+    size: Size = None,
+    seed: Annotated[int, typer.Option(help="Seed of the return models.")] = 0,
+    data_seed: Annotated[int, typer.Option(help="Seed of a generated dataset.")] = 0,
+    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+) -> None:
+    """Write the dataset again with SUPERB's augmented return-to-go labels added.
+
+    Adds ``returns_to_go`` (the labels after the last iteration) and
+    ``monte_carlo_returns`` per step, and the config as metadata, so that any
+    return-conditioned agent (Decision Transformer and the like) can train on them.
+    """
+    from superb.augment_tool import augment_dataset
+
+    summary = augment_dataset(
+        source,
+        target,
+        iterations=iterations,
+        preset=preset,
+        overrides=list(overrides or []),
+        size=size,
+        data_seed=data_seed,
+        seed=seed,
+        progress=not quiet,
+    )
+    typer.echo(markdown_table(["", str(target)], [[k, v] for k, v in summary.items()]))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -70,22 +70,42 @@ def main() -> None:
         expected[name] = [field, message]
 
     h5("missing-rewards.hdf5", changed(d4, rewards=None), "rewards", "missing")
-    h5("mismatched-lengths.hdf5", changed(d4, actions=d4["actions"][:-1]), "actions",
-       "has 9 steps, expected 10")
+    h5(
+        "mismatched-lengths.hdf5",
+        changed(d4, actions=d4["actions"][:-1]),
+        "actions",
+        "has 9 steps, expected 10",
+    )
     nan = d4["rewards"].copy()
     nan[3] = np.nan
     h5("nan-rewards.hdf5", changed(d4, rewards=nan), "rewards", "contains nan at step 3")
-    h5("string-actions.hdf5", changed(d4, actions=np.array([b"left"] * N)), "actions",
-       "must hold numbers")
+    h5(
+        "string-actions.hdf5",
+        changed(d4, actions=np.array([b"left"] * N)),
+        "actions",
+        "must hold numbers",
+    )
     h5("empty.hdf5", {k: v[:0] for k, v in d4.items()}, "observations", "the dataset is empty")
-    h5("bad-terminals.hdf5", changed(d4, terminals=np.array([0, 0, 2] + [0] * 7)), "terminals",
-       "must be boolean or 0/1, found 2 at step 2")
-    h5("rank-2-rewards.hdf5", changed(d4, rewards=d4["rewards"][:, None]), "rewards",
-       "must have rank 1")
+    h5(
+        "bad-terminals.hdf5",
+        changed(d4, terminals=np.array([0, 0, 2] + [0] * 7)),
+        "terminals",
+        "must be boolean or 0/1, found 2 at step 2",
+    )
+    h5(
+        "rank-2-rewards.hdf5",
+        changed(d4, rewards=d4["rewards"][:, None]),
+        "rewards",
+        "must have rank 1",
+    )
     inf = d4["observations"].copy()
     inf[6, 1] = np.inf
-    h5("inf-next-observations.hdf5", changed(d4, next_observations=inf), "next_observations",
-       "contains inf at step 6")
+    h5(
+        "inf-next-observations.hdf5",
+        changed(d4, next_observations=inf),
+        "next_observations",
+        "contains inf at step 6",
+    )
     write_h5("object-infos.hdf5", d4)
     with h5py.File(BAD / "object-infos.hdf5", "a") as handle:
         handle.create_dataset("infos/goal", data=["a"] * N, dtype=h5py.string_dtype())
@@ -103,23 +123,43 @@ def main() -> None:
         np.savez(BAD / name, **arrays)
         expected[name] = [field, message]
 
-    npz("pickled-objects.npz", changed(og, qpos=np.array([{"x": 1}] * N, dtype=object)), "qpos",
-        "holds pickled Python objects")
+    npz(
+        "pickled-objects.npz",
+        changed(og, qpos=np.array([{"x": 1}] * N, dtype=object)),
+        "qpos",
+        "holds pickled Python objects",
+    )
     npz("missing-terminals.npz", changed(og, terminals=None), "terminals", "missing")
     single = og["terminals"].copy()
     single[[3]] = True  # entries 3 and 4 both end: a trajectory of one entry, no transition
-    npz("zero-length-episode.npz", changed(og, terminals=single), "terminals",
-        "trajectory ending at entry 4 has no transition")
+    npz(
+        "zero-length-episode.npz",
+        changed(og, terminals=single),
+        "terminals",
+        "trajectory ending at entry 4 has no transition",
+    )
     obs = og["observations"].copy()
     obs[2, 0] = np.nan
-    npz("nan-observations.npz", changed(og, observations=obs), "observations",
-        "contains nan at step 2")
-    npz("mismatched.npz", changed(og, actions=og["actions"][:-1]), "actions",
-        "has 9 entries, expected 10")
+    npz(
+        "nan-observations.npz",
+        changed(og, observations=obs),
+        "observations",
+        "contains nan at step 2",
+    )
+    npz(
+        "mismatched.npz",
+        changed(og, actions=og["actions"][:-1]),
+        "actions",
+        "has 9 entries, expected 10",
+    )
     open_end = og["terminals"].copy()
     open_end[-1] = False
-    npz("open-last-trajectory.npz", changed(og, terminals=open_end), "terminals",
-        "the last entry must end a trajectory")
+    npz(
+        "open-last-trajectory.npz",
+        changed(og, terminals=open_end),
+        "terminals",
+        "the last entry must end a trajectory",
+    )
     np.savez(BAD / "truncated.npz", **changed(og, observations=np.zeros((N, 4000), np.float32)))
     raw = (BAD / "truncated.npz").read_bytes()
     (BAD / "truncated.npz").write_bytes(raw[: len(raw) // 2])

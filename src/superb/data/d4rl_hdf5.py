@@ -50,9 +50,13 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
         ) from None
     arrays: dict[str, np.ndarray] = {}
     with handle:
+        if "superb" in handle.attrs:
+            arrays["__superb__"] = np.asarray(str(handle.attrs["superb"]))
 
         def visit(name: str, node: object) -> None:
-            if isinstance(node, h5py.Dataset) and node.ndim >= 1:
+            if isinstance(node, h5py.Dataset):
+                if node.ndim == 0:
+                    raise DataError(name, "is a scalar, expected one entry per step", str(path))
                 if node.dtype.kind == "O":
                     raise DataError(name, "holds variable-length/object data", str(path))
                 try:
@@ -93,6 +97,7 @@ def read_d4rl(path: str | os.PathLike[str], *, repair_boundaries: bool = True) -
             added = int(new.sum())
             if added:
                 timeouts = (np.zeros(n, bool) if timeouts is None else timeouts.astype(bool)) | new
+        superb = arrays.pop("__superb__", None)
         extras = {k: v for k, v in arrays.items() if k not in CORE}
         data = Trajectories.from_arrays(
             observations=arrays["observations"],
@@ -102,7 +107,8 @@ def read_d4rl(path: str | os.PathLike[str], *, repair_boundaries: bool = True) -
             timeouts=timeouts,
             next_observations=next_observations,
             extras=extras,
-            metadata={"format": "d4rl", "source": str(path), "boundaries_added": added},
+            metadata={"format": "d4rl", "source": str(path), "boundaries_added": added}
+            | ({"superb": str(superb)} if superb is not None else {}),
         )
     except DataError as error:
         raise error.with_source(str(path)) from None
@@ -125,3 +131,5 @@ def write_d4rl(path: str | os.PathLike[str], data: Trajectories) -> None:
             )
         for key, value in data.extras.items():
             handle.create_dataset(key, data=value)
+        if "superb" in data.metadata:
+            handle.attrs["superb"] = data.metadata["superb"]

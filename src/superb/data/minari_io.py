@@ -119,7 +119,7 @@ def read_minari(name_or_path: str | os.PathLike[str]) -> Trajectories:
             next_observations=np.concatenate(parts["next"]),
             episode_starts=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
             extras=extras,
-            metadata={"format": "minari", "source": str(folder)},
+            metadata={"format": "minari", "source": str(folder)} | _superb_metadata(folder),
         )
     except DataError as error:
         raise error.with_source(str(folder)) from None
@@ -187,4 +187,11 @@ def write_minari(path: str | os.PathLike[str], data: Trajectories, dataset_id: s
             else:
                 os.environ["MINARI_DATASETS_PATH"] = previous
         target.parent.mkdir(parents=True, exist_ok=True)
+        if "superb" in data.metadata:
+            (Path(tmp) / dataset_id / "superb_metadata.json").write_text(data.metadata["superb"])
         shutil.move(str(Path(tmp) / dataset_id), str(target))
+
+
+def _superb_metadata(folder: Path) -> dict[str, str]:
+    path = folder.parent / "superb_metadata.json"
+    return {"superb": path.read_text()} if path.is_file() else {}

@@ -65,6 +65,7 @@ def read_ogbench(path: str | os.PathLike[str], *, require_rewards: bool = False)
     """
     path = Path(path)
     arrays = _load_npz(path)
+    superb = arrays.pop("superb_metadata", None)
     try:
         for key in RAW_KEYS:
             if key not in arrays:
@@ -113,7 +114,8 @@ def read_ogbench(path: str | os.PathLike[str], *, require_rewards: bool = False)
             timeouts=last_kept,
             next_observations=observations[starts_of_next],
             extras=extras,
-            metadata={"format": "ogbench", "source": str(path), "has_rewards": has_rewards},
+            metadata={"format": "ogbench", "source": str(path), "has_rewards": has_rewards}
+            | ({"superb": str(superb)} if superb is not None else {}),
         )
         if "masks" in arrays:  # written by this package: success states were terminal
             data = data.terminate_at(arrays["masks"][keep] == 0)
@@ -180,5 +182,7 @@ def write_ogbench(path: str | os.PathLike[str], data: Trajectories) -> None:
     }
     for key, value in data.extras.items():
         arrays[key] = spread(value, value[last])
+    if "superb" in data.metadata:
+        arrays["superb_metadata"] = np.asarray(str(data.metadata["superb"]))
     with atomic_path(path) as tmp, tmp.open("wb") as handle:
         np.savez_compressed(handle, **arrays)

@@ -343,6 +343,50 @@ def _import_env_package(needs: str) -> None:
         raise SuperbError(f"evaluating on this dataset needs the '{needs}' package") from None
 
 
+def _maze2d_eval_env(spec: DatasetSpec) -> Any:
+    """Gymnasium-Robotics' PointMaze with D4RL's fixed evaluation goal (the centre of its G
+    cell, as the data's rewards use) and flat observations (x, y, vx, vy, as in the data);
+    ``info['goal_distance']`` every step."""
+    import gymnasium as gym
+
+    from superb.data.generators.maze2d import (
+        GOAL_CELLS,
+        make_maze2d_env,
+        maze2d_goal_xy,
+        set_env_goal,
+    )
+
+    maze, reward = spec.generator_kwargs["maze"], spec.generator_kwargs["reward"]
+    goal_cell = np.asarray(GOAL_CELLS[maze])
+    goal_xy = maze2d_goal_xy(maze)
+
+    class FixedGoal(gym.Wrapper):
+        def __init__(self, env: Any) -> None:
+            super().__init__(env)
+            self.observation_space = env.observation_space["observation"]
+
+        def _flat(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+            info["goal_distance"] = float(
+                np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"])
+            )
+            return obs["observation"]
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None) -> Any:
+            obs, info = self.env.reset(
+                seed=seed, options={"goal_cell": goal_cell, **(options or {})}
+            )
+            set_env_goal(self.env, goal_xy)  # D4RL's exact goal: no reset noise on it
+            obs["desired_goal"] = goal_xy.copy()
+            return self._flat(obs, info), info
+
+        def step(self, action: np.ndarray) -> Any:
+            obs, reward_, terminated, truncated, info = self.env.step(action)
+            return self._flat(obs, info), reward_, terminated, truncated, info
+
+    assert spec.env is not None
+    return FixedGoal(make_maze2d_env(maze, reward, spec.env.max_episode_steps))
+
+
 def make_env(spec: DatasetSpec, **overrides: Any) -> Any:
     """The Gymnasium environment to evaluate a policy trained on ``spec``'s data."""
     import gymnasium as gym
@@ -350,6 +394,8 @@ def make_env(spec: DatasetSpec, **overrides: Any) -> Any:
     if spec.env is None:
         raise SuperbError(f"no evaluation environment is known for '{spec.name}'")
     _import_env_package(spec.env.needs)
+    if spec.generator is _maze2d_generator:
+        return _maze2d_eval_env(spec)
     kwargs = {**spec.env.kwargs, **overrides}
     return gym.make(spec.env.env_id, max_episode_steps=spec.env.max_episode_steps, **kwargs)
 

@@ -1,0 +1,82 @@
+"""Transitions per second of the local dataset generators, and the time for 1M stitch steps.
+
+Run: ``.venv/bin/python benchmarks/generation.py [--quick] [--transitions N] [--workers W]``.
+After a warm-up call (imports), each generator runs once (env creation included) on ``N``
+transitions (default 20k, ``--quick`` 2k); the 1M pointmaze-medium-stitch time is extrapolated
+from the measured stitch rate. With ``--workers W > 1`` the stitch generator is also timed with
+W spawned processes (each pays about a second of start-up). Timings on a shared machine are
+noisy: other jobs compete for the same cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable
+
+from superb.data.generators import (
+    generate_locomotion_random,
+    generate_maze2d,
+    generate_pointmaze,
+)
+
+
+def rate(name: str, n: int, make: Callable[[], dict]) -> float:
+    start = time.perf_counter()
+    data = make()
+    seconds = time.perf_counter() - start
+    stored = len(data["actions"])
+    per_second = n / seconds
+    print(f"{name:<34} {n:>8} transitions {seconds:7.2f} s {per_second:9.0f} /s  ({stored} rows)")
+    return per_second
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2k transitions per generator")
+    parser.add_argument("--transitions", type=int, default=None, help="transitions per generator")
+    parser.add_argument("--workers", type=int, default=1, help="also time stitch with W workers")
+    args = parser.parse_args()
+    n = args.transitions or (2_000 if args.quick else 20_000)
+    print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f} (timings are noisy)")
+    # Warm-up: the first call pays the imports and env registrations; keep them out of the rates.
+    generate_pointmaze("medium", "stitch", 1, 0, progress=False, max_episode_steps=2)
+    generate_maze2d("medium", 1, 0, progress=False)
+    generate_locomotion_random("hopper", 1, 0, progress=False)
+
+    stitch = rate(
+        "pointmaze-medium-stitch",
+        n,
+        lambda: generate_pointmaze("medium", "stitch", n, 0, progress=False),
+    )
+    rate(
+        "pointmaze-medium-navigate",
+        n,
+        lambda: generate_pointmaze("medium", "navigate", n, 0, progress=False),
+    )
+    rate(
+        "maze2d-medium (sparse, noise 0.5)",
+        n,
+        lambda: generate_maze2d("medium", n, 0, progress=False),
+    )
+    rate("hopper-random", n, lambda: generate_locomotion_random("hopper", n, 0, progress=False))
+    best = stitch
+    if args.workers > 1:
+        best = max(
+            best,
+            rate(
+                f"pointmaze-medium-stitch workers={args.workers}",
+                n,
+                lambda: generate_pointmaze(
+                    "medium", "stitch", n, 0, progress=False, workers=args.workers
+                ),
+            ),
+        )
+    print(f"1M pointmaze-medium-stitch transitions: ~{1e6 / stitch / 60:.1f} min (1 worker)")
+    if args.workers > 1:
+        print(f"1M pointmaze-medium-stitch transitions: ~{1e6 / best / 60:.1f} min (best)")
+
+
+if __name__ == "__main__":
+    main()

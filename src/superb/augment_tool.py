@@ -1,0 +1,94 @@
+"""``superb augment``: a dataset in, the same dataset with SUPERB return labels out."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from superb.errors import SuperbError
+
+__all__ = ["augment_dataset"]
+
+
+def augment_dataset(
+    source: str,
+    target: Path,
+    *,
+    iterations: int,
+    preset: str = "quick",
+    overrides: list[str] | None = None,
+    size: int | None = None,
+    data_seed: int = 0,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run ``iterations`` SUPERB iterations on ``source`` and write ``target``.
+
+    The output holds every field of the input plus per-step ``returns_to_go`` (the labels
+    after the last iteration; ``infos/returns_to_go`` in Minari) and ``monte_carlo_returns``,
+    and the config used as metadata. Labels are in the transformed-reward scale the config
+    names (e.g. ``r - 1``), discounted by its gamma.
+    """
+    from superb.augment import run_superb, stage_seed
+    from superb.config import apply_overrides, config_to_dict, get_preset
+    from superb.data import registry
+    from superb.data.io import write_dataset
+    from superb.experiment import resolve_labels
+
+    if iterations < 1:
+        raise SuperbError(f"--iterations must be >= 1, got {iterations}")
+    if Path(target).exists():
+        raise SuperbError(f"{target} exists; choose another output or remove it")
+    config = apply_overrides(get_preset(preset), overrides or [])
+    data, spec = registry.load(source, size=size, seed=data_seed, progress=progress)
+    setup = resolve_labels(config, spec, data)
+    result = run_superb(
+        data,
+        setup,
+        config.qrn,
+        iterations=iterations,
+        aggregate=config.augment.aggregate,
+        top_k=config.augment.top_k,
+        clip_targets=config.labels.clip_targets,
+        seed=stage_seed(seed, 10),
+        train_final_model=False,
+        progress=progress,
+    )
+    minari = Path(target).suffix.lower() not in (".hdf5", ".h5", ".npz")
+    prefix = "infos/" if minari else ""
+    extras = dict(data.extras)
+    extras[f"{prefix}returns_to_go"] = result.labels[-1]
+    extras[f"{prefix}monte_carlo_returns"] = result.labels[0]
+    metadata = {
+        "superb": json.dumps(
+            {
+                "iterations": iterations,
+                "preset": preset,
+                "config": config_to_dict(config),
+                "gamma": setup.gamma,
+                "reward_transform": setup.reward_transform,
+                "end_rule": setup.end_rule,
+                "floor": setup.floor,
+                "seed": seed,
+                "source": source,
+                "label_statistics": list(result.statistics),
+            },
+            sort_keys=True,
+        )
+    }
+    from dataclasses import replace
+
+    augmented = replace(data, extras=extras, metadata={**data.metadata, **metadata})
+    fmt = write_dataset(target, augmented)
+    gain = result.labels[-1] - result.labels[0]
+    return {
+        "format": fmt,
+        "steps": data.num_steps,
+        "iterations": iterations,
+        "mean Monte-Carlo label": float(result.labels[0].mean()),
+        "mean augmented label": float(result.labels[-1].mean()),
+        "steps whose label rose": f"{100 * float(np.mean(gain > 1e-9)):.1f}%",
+    }

@@ -1,0 +1,274 @@
+"""Frozen configs for every stage, the named presets, overrides and JSON round trips.
+
+A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and relabelling),
+``qrn`` (:class:`superb.qrn.QRNConfig`), ``augment`` (the SUPERB loop), ``policy``
+(:class:`superb.policy.PolicyConfig`) and ``targets`` (evaluation targets). Presets:
+
+``paper-antmaze``
+    Appendix B with the AntMaze values: r - 1 rewards, gamma 0.997, the paper's end-of-episode
+    rule, QRN 5 x (3 x 512) trained 5 epochs at lr 1e-3 with targets clipped to
+    [-1/(1-gamma), 0], ensemble mean, top 5 of 20 quantiles, policy 2 x 1024 for 100 epochs.
+``paper-gym``
+    The Gym values: raw rewards, undiscounted (gamma 1, as RvS), QRN lr 3e-4 for 10 epochs,
+    ensemble min, policy 400 epochs.
+``quick``
+    Sized for a 2-core CPU (DESIGN.md section 9): QRN 3 x (3 x 256) for 4 epochs, policy
+    2 x 256 for 10 epochs, the ``bootstrap`` end-of-episode rule, the dataset's own reward
+    transform and discount (0.997 for the point mazes).
+
+Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import types
+import typing
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from superb.augment import END_RULES
+from superb.errors import SuperbError
+from superb.policy import PolicyConfig
+from superb.qrn import AGGREGATES, QRNConfig
+from superb.returns import REWARD_TRANSFORMS
+
+__all__ = [
+    "PRESETS",
+    "AugmentConfig",
+    "LabelConfig",
+    "SuperbConfig",
+    "TargetConfig",
+    "apply_overrides",
+    "config_from_dict",
+    "config_to_dict",
+    "get_preset",
+]
+
+TARGET_RULES: tuple[str, ...] = ("dynamic", "static")
+
+
+def _choice(section: str, name: str, value: object, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise SuperbError(f"{section}.{name} must be one of {choices}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """How return labels are computed from rewards."""
+
+    # None / "auto": the dataset's own defaults (its registry entry; 0.99 and identity for an
+    # unknown file). The paper presets name them.
+    gamma: float | None = None
+    reward_transform: str = "auto"
+    end_rule: str = "bootstrap"
+    # The least return any state can have; None: min(0, least reward) / (1 - gamma). It is the
+    # value after a timeout for Monte-Carlo labels and the floor of the bootstrap rule.
+    floor: float | None = None
+    # Clip the return model's targets to the feasible range [floor, ceiling] (Appendix B.1).
+    clip_targets: bool = True
+
+    def __post_init__(self) -> None:
+        if self.gamma is not None and not 0.0 < self.gamma <= 1.0:
+            raise SuperbError(f"labels.gamma must be in (0, 1], got {self.gamma}")
+        _choice("labels", "reward_transform", self.reward_transform, ("auto", *REWARD_TRANSFORMS))
+        _choice("labels", "end_rule", self.end_rule, END_RULES)
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """The SUPERB loop (Algorithm 1)."""
+
+    iterations: int = 3
+    aggregate: str = "mean"  # across ensemble members: mean (AntMaze) or min (Gym)
+    top_k: int = 5  # proposals average the top k quantiles
+    keep_original: bool = False  # ablation: train the policy on the Monte-Carlo labels too
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.iterations, int) or self.iterations < 0:
+            raise SuperbError(f"augment.iterations must be an int >= 0, got {self.iterations!r}")
+        _choice("augment", "aggregate", self.aggregate, AGGREGATES)
+        if not isinstance(self.top_k, int) or self.top_k < 1:
+            raise SuperbError(f"augment.top_k must be an int >= 1, got {self.top_k!r}")
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Target returns at evaluation (Section 3.5)."""
+
+    rule: str = "dynamic"  # dynamic: top quantiles of V(G|s) + delta each step; static: fixed
+    delta: float = 0.0
+    top_k: int = 5
+    aggregate: str = "mean"
+    static_value: float | None = None  # static rule's start target; None: the largest label
+
+    def __post_init__(self) -> None:
+        _choice("targets", "rule", self.rule, TARGET_RULES)
+        _choice("targets", "aggregate", self.aggregate, AGGREGATES)
+        if not isinstance(self.top_k, int) or self.top_k < 1:
+            raise SuperbError(f"targets.top_k must be an int >= 1, got {self.top_k!r}")
+
+
+@dataclass(frozen=True)
+class SuperbConfig:
+    labels: LabelConfig = field(default_factory=LabelConfig)
+    qrn: QRNConfig = field(default_factory=QRNConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    targets: TargetConfig = field(default_factory=TargetConfig)
+    seed: int = 0
+
+
+def _paper_antmaze() -> SuperbConfig:
+    return SuperbConfig(
+        labels=LabelConfig(gamma=0.997, reward_transform="antmaze", end_rule="paper"),
+        qrn=QRNConfig(),
+        augment=AugmentConfig(iterations=3, aggregate="mean", top_k=5),
+        policy=PolicyConfig(hidden=(1024, 1024), epochs=100),
+        targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=5),
+    )
+
+
+def _paper_gym() -> SuperbConfig:
+    return SuperbConfig(
+        labels=LabelConfig(
+            gamma=1.0, reward_transform="identity", end_rule="paper", clip_targets=False
+        ),
+        qrn=QRNConfig(learning_rate=3e-4, epochs=10),
+        augment=AugmentConfig(iterations=3, aggregate="min", top_k=5),
+        policy=PolicyConfig(hidden=(1024, 1024), epochs=400),
+        targets=TargetConfig(rule="dynamic", aggregate="min", top_k=5),
+    )
+
+
+def _quick() -> SuperbConfig:
+    return SuperbConfig(
+        labels=LabelConfig(end_rule="bootstrap"),
+        qrn=QRNConfig(members=3, hidden=(256, 256, 256), epochs=4),
+        augment=AugmentConfig(iterations=3, aggregate="mean", top_k=5),
+        policy=PolicyConfig(hidden=(256, 256), epochs=10),
+        targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=5),
+    )
+
+
+PRESETS: dict[str, typing.Callable[[], SuperbConfig]] = {
+    "paper-antmaze": _paper_antmaze,
+    "paper-gym": _paper_gym,
+    "quick": _quick,
+}
+
+
+def get_preset(name: str) -> SuperbConfig:
+    if name not in PRESETS:
+        raise SuperbError(f"unknown preset '{name}' (choose from {', '.join(PRESETS)})")
+    return PRESETS[name]()
+
+
+# ------------------------------------------------------------------ dict and JSON round trips
+def config_to_dict(config: Any) -> Any:
+    """A JSON-able dict of a (nested) config; tuples become lists."""
+    if dataclasses.is_dataclass(config):
+        return {f.name: config_to_dict(getattr(config, f.name)) for f in dataclasses.fields(config)}
+    if isinstance(config, tuple):
+        return [config_to_dict(v) for v in config]
+    return config
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _coerce(value: Any, annotation: Any, where: str) -> Any:
+    """Check and convert a JSON value to a field's annotated type."""
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        options = typing.get_args(annotation)
+        if value is None and type(None) in options:
+            return None
+        for option in options:
+            if option is type(None):
+                continue
+            try:
+                return _coerce(value, option, where)
+            except SuperbError:
+                continue
+        raise SuperbError(f"{where}: {value!r} is not a valid {annotation}")
+    if dataclasses.is_dataclass(annotation):
+        if not isinstance(value, dict):
+            raise SuperbError(f"{where}: expected a table of fields, got {value!r}")
+        return _from_dict(annotation, value, where)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise SuperbError(f"{where}: expected a list, got {value!r}")
+        (item,) = typing.get_args(annotation)[:1]
+        return tuple(_coerce(v, item, where) for v in value)
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise SuperbError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SuperbError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SuperbError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise SuperbError(f"{where}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _from_dict(cls: type, values: dict[str, Any], where: str = "") -> Any:
+    hints = _field_types(cls)
+    unknown = sorted(set(values) - set(hints))
+    if unknown:
+        prefix = f"{where}." if where else ""
+        raise SuperbError(f"unknown config field '{prefix}{unknown[0]}'")
+    kwargs = {
+        name: _coerce(value, hints[name], f"{where}.{name}" if where else name)
+        for name, value in values.items()
+    }
+    return cls(**kwargs)
+
+
+def config_from_dict(values: dict[str, Any]) -> SuperbConfig:
+    """Rebuild a :class:`SuperbConfig` from :func:`config_to_dict` output (missing: defaults)."""
+    return _from_dict(SuperbConfig, values)
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text  # a bare string such as mean or bootstrap
+
+
+def apply_overrides(config: SuperbConfig, overrides: list[str]) -> SuperbConfig:
+    """Apply ``section.field=value`` overrides (values in JSON syntax; bare words are strings).
+
+    Example: ``["qrn.epochs=3", "qrn.hidden=[64, 64]", "labels.end_rule=paper", "seed=2"]``.
+    """
+    for override in overrides:
+        path, sep, raw = override.partition("=")
+        if not sep or not path.strip():
+            raise SuperbError(f"override '{override}' is not of the form section.field=value")
+        names = path.strip().split(".")
+        config = _replace_path(config, names, _parse_value(raw.strip()), path.strip())
+    return config
+
+
+def _replace_path(obj: Any, names: list[str], value: Any, full: str) -> Any:
+    hints = _field_types(type(obj))
+    head = names[0]
+    if head not in hints:
+        raise SuperbError(f"unknown config field '{full}'")
+    if len(names) == 1:
+        return replace(obj, **{head: _coerce(value, hints[head], full)})
+    child = getattr(obj, head)
+    if not dataclasses.is_dataclass(child):
+        raise SuperbError(f"unknown config field '{full}'")
+    return replace(obj, **{head: _replace_path(child, names[1:], value, full)})

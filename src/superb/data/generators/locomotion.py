@@ -1,0 +1,130 @@
+"""D4RL-style ``random`` locomotion datasets: a uniform random policy in Gymnasium MuJoCo v5.
+
+Procedure: ``gymnasium.make("{Hopper,HalfCheetah,Walker2d}-v5")`` with its default settings
+(episodes of at most 1000 steps, Hopper/Walker2d terminate when unhealthy, HalfCheetah never
+terminates); every action is drawn uniformly from the action space's box; a new episode starts
+(``reset``) after a termination or a truncation, until ``num_transitions`` steps are collected.
+D4RL's ``*-random`` datasets were made the same way with the old mujoco-py ``-v2`` envs (1M
+steps); these use the maintained ``-v5`` envs, whose observations have the same layout
+(positions without the x coordinate, then velocities clipped to [-10, 10]).
+
+Output layout (D4RL's HDF5 keys; N = ``num_transitions`` steps, in episode order):
+
+- ``observations`` (N, obs_dim) float32: the observation before the step.
+- ``actions`` (N, act_dim) float32: in the action box ([-1, 1] for these envs).
+- ``rewards`` (N,) float32: the env's reward.
+- ``next_observations`` (N, obs_dim) float32: the observation after the step.
+- ``terminals`` (N,) bool: the env terminated (Hopper/Walker2d unhealthy).
+- ``timeouts`` (N,) bool: the episode was truncated at 1000 steps without terminating, or the
+  dataset ends inside the episode (its last step).
+- ``infos/qpos`` (N, nq), ``infos/qvel`` (N, nv) float32: the physics state before the step.
+
+Determinism: all randomness from ``np.random.default_rng(seed)``: actions are drawn from it and
+each ``reset`` is seeded from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from superb.errors import SuperbError
+
+__all__ = [
+    "ENVS",
+    "ENV_IDS",
+    "MAX_EPISODE_STEPS",
+    "generate_locomotion_random",
+    "make_locomotion_env",
+]
+
+ENVS = ("hopper", "halfcheetah", "walker2d")
+ENV_IDS = {"hopper": "Hopper-v5", "halfcheetah": "HalfCheetah-v5", "walker2d": "Walker2d-v5"}
+MAX_EPISODE_STEPS = 1000
+
+
+def _require_choice(name: str, value: object, choices: Sequence[str]) -> str:
+    if value not in choices:
+        raise SuperbError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
+    return str(value)
+
+
+def _require_int(name: str, value: object, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise SuperbError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def make_locomotion_env(env: str) -> Any:
+    """The Gymnasium MuJoCo v5 env for ``env`` with its registered 1000-step limit."""
+    import gymnasium
+
+    env = _require_choice("env", env, ENVS)
+    return gymnasium.make(ENV_IDS[env], max_episode_steps=MAX_EPISODE_STEPS)
+
+
+def generate_locomotion_random(
+    env: str, num_transitions: int, seed: int, *, progress: bool = True
+) -> dict[str, np.ndarray]:
+    """Generate a uniform-random-policy dataset as raw arrays (layout: module docstring).
+
+    Args:
+        env: "hopper", "halfcheetah" or "walker2d".
+        num_transitions: number of steps (exact; the last episode may be cut).
+        seed: seeds everything (``np.random.default_rng(seed)``).
+        progress: show a tqdm bar over steps.
+    """
+    name = _require_choice("env", env, ENVS)
+    n = _require_int("num_transitions", num_transitions, 1)
+    seed = _require_int("seed", seed, 0)
+
+    from tqdm.auto import tqdm
+
+    rng = np.random.default_rng(seed)
+    gym_env = make_locomotion_env(name)
+    unwrapped = gym_env.unwrapped
+    low = np.asarray(gym_env.action_space.low, dtype=np.float64)
+    high = np.asarray(gym_env.action_space.high, dtype=np.float64)
+    obs_dim = gym_env.observation_space.shape[0]
+    act_dim = low.shape[0]
+    out = {
+        "observations": np.zeros((n, obs_dim), np.float32),
+        "actions": np.zeros((n, act_dim), np.float32),
+        "rewards": np.zeros(n, np.float32),
+        "next_observations": np.zeros((n, obs_dim), np.float32),
+        "terminals": np.zeros(n, bool),
+        "timeouts": np.zeros(n, bool),
+        "infos/qpos": np.zeros((n, unwrapped.model.nq), np.float32),
+        "infos/qvel": np.zeros((n, unwrapped.model.nv), np.float32),
+    }
+    actions = rng.uniform(low, high, size=(n, act_dim)).astype(np.float32)
+    bar = tqdm(total=n, desc=f"{name}-random", unit="step", disable=not progress)
+    try:
+        gym_env.action_space.seed(int(rng.integers(2**31)))
+        obs, _ = gym_env.reset(seed=int(rng.integers(2**31)))
+        start = 0
+        for t in range(n):
+            out["observations"][t] = obs
+            out["infos/qpos"][t] = unwrapped.data.qpos
+            out["infos/qvel"][t] = unwrapped.data.qvel
+            next_obs, reward, terminated, truncated, _ = gym_env.step(actions[t])
+            out["actions"][t] = actions[t]
+            out["rewards"][t] = reward
+            out["next_observations"][t] = next_obs
+            out["terminals"][t] = terminated
+            out["timeouts"][t] = truncated and not terminated
+            if terminated or truncated:
+                obs, _ = gym_env.reset(seed=int(rng.integers(2**31)))
+                bar.update(t + 1 - start)
+                start = t + 1
+            else:
+                obs = next_obs
+        bar.update(n - start)
+    finally:
+        bar.close()
+        gym_env.close()
+    if not out["terminals"][-1]:
+        out["timeouts"][-1] = True
+    return out

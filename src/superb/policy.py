@@ -1,0 +1,603 @@
+"""The return-conditioned RvS policy p(a | s, g), and BC / filtered BC as flags of it.
+
+One trainer covers the three policies of the paper's tables:
+
+- **RvS** (``conditioned=True``): an MLP on (normalised state, normalised return label).
+- **BC** (``conditioned=False``): the same MLP on the state alone; the label is never read.
+- **%BC** (``filter_top_fraction=x``): either of the above trained only on the steps of the
+  top ``x`` fraction of trajectories by return (:func:`top_fraction_mask`).
+
+Model (Appendix B.2, following Emmons et al. 2021): ReLU MLP, 2 x 1024 in the paper. Inputs
+are normalised by the mean and standard deviation of the training inputs (states, and the
+return label as a scalar); actions are not normalised.
+
+Action head. The mean is **linear** (no tanh): :func:`act` clips it to
+``[-action_bound, action_bound]``. Dataset actions in the target environments are often
+clipped to [-1, 1] and pile up at the bounds; a tanh mean would need infinite pre-activations
+to reach them and its gradient vanishes there, while a linear mean learns the conditional mean
+of the data, which lies inside the bounds anyway.
+
+``loss="gaussian"`` (default): a Gaussian with a *state-independent* learned log-std per action
+dimension (as in the RvS code), trained by negative log-likelihood. The log-std is
+soft-clamped to ``[log_std_min, log_std_max]`` with softplus (smooth, never a zero gradient
+inside the bounds). Evaluation uses the mean. ``loss="mse"``: regression of the mean; its
+likelihood is taken as a unit-variance Gaussian.
+
+Training runs whole epochs inside one jitted ``jax.lax.scan`` over minibatches, reshuffled
+every epoch from the seed (the last incomplete minibatch of an epoch is dropped, so every
+step has the same shape); AdamW with weight decay on the weight matrices only. On CPU the
+same seed and data give bit-identical parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+from tqdm.auto import tqdm
+
+from superb.checkpoint import load_checkpoint, save_checkpoint
+from superb.errors import DataError, SuperbError
+
+__all__ = [
+    "LOSSES",
+    "PolicyConfig",
+    "PolicyModel",
+    "act",
+    "load_policy",
+    "log_prob",
+    "policy_std",
+    "read_policy_metadata",
+    "save_policy",
+    "top_fraction_mask",
+    "train_policy",
+]
+
+LOSSES: tuple[str, ...] = ("gaussian", "mse")
+CHECKPOINT_KIND = "superb-policy-v1"
+_LOG_2PI = math.log(2.0 * math.pi)
+_MIN_STD = 1e-6  # a feature with a smaller spread is constant: it is centred, not scaled
+
+
+# ---------------------------------------------------------------------------- configuration
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Hyperparameters of the policy and its training (paper: Appendix B.2)."""
+
+    hidden: tuple[int, ...] = (1024, 1024)
+    learning_rate: float = 1e-3
+    # The paper names AdamW but no decay; its PyTorch code most likely used torch's AdamW
+    # default, 1e-2 (decoupled, multiplied by the learning rate as in torch and optax). It is
+    # applied to the weight matrices only, not to biases or the log-std.
+    weight_decay: float = 1e-2
+    batch_size: int = 1024
+    epochs: int = 100  # paper: 100 for AntMaze, 400 for D4RL-gym
+    loss: str = "gaussian"
+    conditioned: bool = True  # False: behaviour cloning, the return label is not an input
+    filter_top_fraction: float | None = None  # e.g. 0.1 for 10%BC
+    log_std_min: float = -5.0
+    log_std_max: float = 2.0
+    action_bound: float | None = 1.0  # act() clips the mean to [-bound, bound]; None: no clip
+
+    def __post_init__(self) -> None:
+        hidden = self.hidden
+        if isinstance(hidden, list):  # configs read from JSON/YAML hold lists
+            hidden = tuple(hidden)
+            object.__setattr__(self, "hidden", hidden)
+        if not isinstance(hidden, tuple) or not all(_is_int(h) and h > 0 for h in hidden):
+            raise SuperbError(f"policy hidden must be a tuple of positive ints, got {hidden!r}")
+        _check_positive("learning_rate", self.learning_rate)
+        if not _is_real(self.weight_decay) or not self.weight_decay >= 0:
+            raise SuperbError(f"policy weight_decay must be >= 0, got {self.weight_decay!r}")
+        for name in ("batch_size", "epochs"):
+            value = getattr(self, name)
+            if not _is_int(value) or value < 1:
+                raise SuperbError(f"policy {name} must be a positive int, got {value!r}")
+        if self.loss not in LOSSES:
+            raise SuperbError(f"policy loss must be one of {LOSSES}, got {self.loss!r}")
+        if not isinstance(self.conditioned, bool):
+            raise SuperbError(f"policy conditioned must be a bool, got {self.conditioned!r}")
+        fraction = self.filter_top_fraction
+        if fraction is not None and not (_is_real(fraction) and 0 < fraction <= 1):
+            raise SuperbError(f"policy filter_top_fraction must be in (0, 1], got {fraction!r}")
+        low, high = self.log_std_min, self.log_std_max
+        if not (_is_real(low) and _is_real(high) and math.isfinite(low + high) and low < high):
+            raise SuperbError(
+                f"policy log_std_min < log_std_max must be finite, got {low!r}, {high!r}"
+            )
+        if self.action_bound is not None:
+            _check_positive("action_bound", self.action_bound)
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-able dict; ``PolicyConfig(**d)`` restores it."""
+        data = dataclasses.asdict(self)
+        data["hidden"] = list(self.hidden)
+        return data
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+def _check_positive(name: str, value: Any) -> None:
+    if not _is_real(value) or not (math.isfinite(value) and value > 0):
+        raise SuperbError(f"policy {name} must be a positive finite number, got {value!r}")
+
+
+# ---------------------------------------------------------------------------- model
+
+
+class _MLP(nn.Module):
+    """ReLU MLP returning (mean, raw log-std); the log-std is a free parameter vector."""
+
+    hidden: tuple[int, ...]
+    act_dim: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+        for width in self.hidden:
+            x = nn.relu(nn.Dense(width)(x))
+        mean = nn.Dense(self.act_dim)(x)
+        raw_log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
+        return mean, raw_log_std
+
+
+@struct.dataclass
+class PolicyModel:
+    """A trained policy: parameters, normalisation statistics and its (static) config.
+
+    ``loss_history[e]`` is the mean minibatch loss of epoch ``e`` (NLL per sample summed over
+    action dimensions for ``gaussian``, mean squared error for ``mse``).
+    """
+
+    params: Any
+    obs_mean: jax.Array
+    obs_std: jax.Array
+    ret_mean: jax.Array
+    ret_std: jax.Array
+    loss_history: jax.Array
+    config: PolicyConfig = struct.field(pytree_node=False)
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.obs_mean.shape[0])
+
+    @property
+    def act_dim(self) -> int:
+        return int(self.params["params"]["log_std"].shape[0])
+
+
+def _module(config: PolicyConfig, act_dim: int) -> _MLP:
+    return _MLP(hidden=config.hidden, act_dim=act_dim)
+
+
+def _bounded_log_std(raw: jax.Array, low: float, high: float) -> jax.Array:
+    """Soft clamp to [low, high]: about the identity inside, smooth at the bounds."""
+    upper = high - jax.nn.softplus(high - raw)
+    return low + jax.nn.softplus(upper - low)
+
+
+def _log_std(params: Any, config: PolicyConfig) -> jax.Array:
+    raw = params["params"]["log_std"]
+    if config.loss == "mse":
+        return jnp.zeros_like(raw)
+    return _bounded_log_std(raw, config.log_std_min, config.log_std_max)
+
+
+def _policy_inputs(
+    obs_mean: jax.Array,
+    obs_std: jax.Array,
+    ret_mean: jax.Array,
+    ret_std: jax.Array,
+    observations: jax.Array,
+    targets: jax.Array | None,
+    conditioned: bool,
+) -> jax.Array:
+    """The network input: normalised states, plus the normalised return when conditioned."""
+    x = (observations - obs_mean) / obs_std
+    if not conditioned:
+        return x
+    g = (targets - ret_mean) / ret_std
+    return jnp.concatenate([x, g[:, None]], axis=1)
+
+
+_policy_inputs_jit = jax.jit(_policy_inputs, static_argnames="conditioned")
+
+
+def _gaussian_nll(mean: jax.Array, log_std: jax.Array, actions: jax.Array) -> jax.Array:
+    """Per-sample negative log-density of a diagonal Gaussian (summed over dimensions)."""
+    z = (actions - mean) * jnp.exp(-log_std)
+    return jnp.sum(0.5 * jnp.square(z) + log_std + 0.5 * _LOG_2PI, axis=-1)
+
+
+def _loss(params: Any, inputs: jax.Array, actions: jax.Array, config: PolicyConfig) -> jax.Array:
+    mean, _ = _module(config, actions.shape[1]).apply(params, inputs)
+    if config.loss == "mse":
+        return jnp.mean(jnp.square(mean - actions))
+    return jnp.mean(_gaussian_nll(mean, _log_std(params, config), actions))
+
+
+# ---------------------------------------------------------------------------- training
+
+
+def _decay_mask(params: Any) -> Any:
+    """Weight decay on Dense kernels only."""
+    return jax.tree_util.tree_map_with_path(
+        lambda path, _: getattr(path[-1], "key", None) == "kernel", params
+    )
+
+
+def _optimizer(config: PolicyConfig) -> optax.GradientTransformation:
+    return optax.adamw(config.learning_rate, weight_decay=config.weight_decay, mask=_decay_mask)
+
+
+def _init_params(config: PolicyConfig, key: jax.Array, in_dim: int, act_dim: int) -> Any:
+    return _module(config, act_dim).init(key, jnp.zeros((1, in_dim), jnp.float32))
+
+
+@functools.partial(
+    jax.jit,
+    static_argnames=("config", "batch_size", "steps"),
+    donate_argnames=("params", "opt_state"),
+)
+def _train_epoch(
+    params: Any,
+    opt_state: Any,
+    inputs: jax.Array,
+    actions: jax.Array,
+    key: jax.Array,
+    *,
+    config: PolicyConfig,
+    batch_size: int,
+    steps: int,
+) -> tuple[Any, Any, jax.Array]:
+    """One epoch: a fresh permutation, then ``steps`` AdamW steps in one ``lax.scan``."""
+    order = jax.random.permutation(key, inputs.shape[0])[: steps * batch_size]
+    optimizer = _optimizer(config)
+
+    def step(carry: tuple[Any, Any], index: jax.Array) -> tuple[tuple[Any, Any], jax.Array]:
+        params, opt_state = carry
+        loss, grads = jax.value_and_grad(_loss)(params, inputs[index], actions[index], config)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), loss
+
+    (params, opt_state), losses = jax.lax.scan(
+        step, (params, opt_state), order.reshape(steps, batch_size)
+    )
+    return params, opt_state, jnp.mean(losses)
+
+
+def top_fraction_mask(
+    episode_ids: np.ndarray, episode_returns: np.ndarray, fraction: float
+) -> np.ndarray:
+    """Per-step mask of the steps that belong to the top ``fraction`` of trajectories by return.
+
+    ``episode_ids[i]`` is the episode of step ``i``, an index into ``episode_returns`` (one
+    return per episode, as ``Trajectories.episode_ids`` numbers them). Only episodes with at
+    least one step are ranked; ``ceil(fraction * n)`` of the ``n`` of them are kept, at least
+    one. Ties go to the lower episode index, so the result is deterministic.
+    """
+    ids = np.asarray(episode_ids)
+    returns = np.asarray(episode_returns, dtype=np.float64)
+    if ids.ndim != 1 or not (np.issubdtype(ids.dtype, np.integer) or ids.size == 0):
+        raise SuperbError(f"episode_ids must be a 1-D integer array, got {ids.dtype} {ids.shape}")
+    if returns.ndim != 1 or not np.isfinite(returns).all():
+        raise SuperbError("episode_returns must be a 1-D array of finite numbers")
+    if ids.size and (ids.min() < 0 or ids.max() >= returns.shape[0]):
+        raise SuperbError(
+            f"episode_ids must lie in [0, {returns.shape[0]}), found {ids.min()}..{ids.max()}"
+        )
+    if not (_is_real(fraction) and 0 < fraction <= 1):
+        raise SuperbError(f"fraction must be in (0, 1], got {fraction!r}")
+    ids = ids.astype(np.int64, copy=False)
+    present = np.flatnonzero(np.bincount(ids, minlength=returns.shape[0]) > 0)
+    if present.size == 0:
+        return np.zeros(ids.shape, dtype=bool)
+    # round() first so that e.g. 0.1 * 30 = 3.0000000000000004 keeps 3, not 4
+    keep = max(1, math.ceil(round(fraction * present.size, 9)))
+    order = present[np.argsort(-returns[present], kind="stable")]
+    kept = np.zeros(returns.shape[0], dtype=bool)
+    kept[order[:keep]] = True
+    return kept[ids]
+
+
+def _as_float_array(name: str, array: Any, ndim: int) -> np.ndarray:
+    array = np.asarray(array)
+    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+        raise SuperbError(f"{name} must hold numbers, got dtype {array.dtype}")
+    if array.ndim != ndim:
+        raise SuperbError(f"{name} must have rank {ndim}, got shape {array.shape}")
+    if not np.isfinite(array).all():
+        raise SuperbError(f"{name} contains NaN or infinite values")
+    return array.astype(np.float64, copy=False)
+
+
+def _mean_std(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std over the first axis (float64), a too-small std replaced by 1."""
+    mean = x.mean(axis=0)
+    std = x.std(axis=0)
+    return mean, np.where(std > _MIN_STD, std, 1.0)
+
+
+def train_policy(
+    observations: np.ndarray,
+    actions: np.ndarray,
+    returns: np.ndarray | None,
+    config: PolicyConfig,
+    seed: int,
+    *,
+    episode_ids: np.ndarray | None = None,
+    episode_returns: np.ndarray | None = None,
+    progress: bool = False,
+    on_epoch: Callable[[int, PolicyModel], None] | None = None,
+    every: int = 0,
+) -> PolicyModel:
+    """Fit p(a | s, g) by maximum likelihood (or MSE) on the steps ``(s, a, g)``.
+
+    ``observations`` (N, obs_dim), ``actions`` (N, act_dim), ``returns`` (N,) the per-step
+    return label (unused and may be None when ``config.conditioned`` is False). With
+    ``config.filter_top_fraction`` set, ``episode_ids``/``episode_returns`` select the steps
+    to train on (:func:`top_fraction_mask`), and normalisation statistics are those of the
+    selected steps. Returns the trained model; ``model.loss_history`` holds per-epoch losses.
+    With ``every > 0``, ``on_epoch(epochs_done, model_so_far)`` is called every ``every``
+    epochs (for periodic evaluation); it must not keep the model beyond the call.
+    """
+    if not isinstance(config, PolicyConfig):
+        raise SuperbError(f"config must be a PolicyConfig, got {type(config).__name__}")
+    if not _is_int(seed):
+        raise SuperbError(f"seed must be an int, got {seed!r}")
+    obs = _as_float_array("observations", observations, 2)
+    acts = _as_float_array("actions", actions, 2)
+    n = obs.shape[0]
+    if acts.shape[0] != n:
+        raise SuperbError(f"actions have {acts.shape[0]} rows, observations {n}")
+    if n == 0 or obs.shape[1] == 0 or acts.shape[1] == 0:
+        raise SuperbError(f"empty training data: observations {obs.shape}, actions {acts.shape}")
+    if config.conditioned or returns is not None:
+        if returns is None:
+            raise SuperbError("a conditioned policy needs the per-step returns")
+        rets = _as_float_array("returns", returns, 1)
+        if rets.shape[0] != n:
+            raise SuperbError(f"returns have {rets.shape[0]} entries, observations {n}")
+    else:
+        rets = np.zeros(n)
+
+    if config.filter_top_fraction is not None:
+        if episode_ids is None or episode_returns is None:
+            raise SuperbError("filter_top_fraction needs episode_ids and episode_returns")
+        if np.shape(episode_ids) != (n,):
+            raise SuperbError(f"episode_ids must have shape ({n},), got {np.shape(episode_ids)}")
+        keep = top_fraction_mask(episode_ids, episode_returns, config.filter_top_fraction)
+        obs, acts, rets = obs[keep], acts[keep], rets[keep]
+        n = obs.shape[0]
+
+    obs_mean, obs_std = _mean_std(obs)
+    ret_mean, ret_std = _mean_std(rets[:, None])
+    stats = {
+        "obs_mean": jnp.asarray(obs_mean, jnp.float32),
+        "obs_std": jnp.asarray(obs_std, jnp.float32),
+        "ret_mean": jnp.asarray(ret_mean[0], jnp.float32),
+        "ret_std": jnp.asarray(ret_std[0], jnp.float32),
+    }
+    inputs = _policy_inputs_jit(
+        *stats.values(),
+        jnp.asarray(obs, jnp.float32),
+        jnp.asarray(rets, jnp.float32),
+        conditioned=config.conditioned,
+    )
+    targets = jnp.asarray(acts, jnp.float32)
+
+    batch_size = min(config.batch_size, n)
+    steps = n // batch_size
+    init_key, shuffle_key = jax.random.split(jax.random.key(seed))
+    params = _init_params(config, init_key, inputs.shape[1], targets.shape[1])
+    opt_state = _optimizer(config).init(params)
+
+    history = []
+    bar = tqdm(range(config.epochs), desc="policy", unit="epoch", disable=not progress)
+    for epoch in bar:
+        params, opt_state, loss = _train_epoch(
+            params,
+            opt_state,
+            inputs,
+            targets,
+            jax.random.fold_in(shuffle_key, epoch),
+            config=config,
+            batch_size=batch_size,
+            steps=steps,
+        )
+        history.append(loss)
+        if progress:
+            bar.set_postfix(loss=f"{float(loss):.4f}")
+        if on_epoch is not None and every > 0 and (epoch + 1) % every == 0:
+            on_epoch(
+                epoch + 1,
+                PolicyModel(params=params, loss_history=jnp.stack(history), config=config, **stats),
+            )
+    bar.close()
+    return PolicyModel(
+        params=params,
+        loss_history=jnp.stack(history),
+        config=config,
+        **stats,
+    )
+
+
+# ---------------------------------------------------------------------------- inference
+
+
+def _mean_and_log_std(
+    model: PolicyModel, observations: jax.Array, targets: jax.Array | None
+) -> tuple[jax.Array, jax.Array]:
+    config = model.config
+    inputs = _policy_inputs(
+        model.obs_mean,
+        model.obs_std,
+        model.ret_mean,
+        model.ret_std,
+        observations,
+        targets,
+        config.conditioned,
+    )
+    mean, _ = _module(config, model.act_dim).apply(model.params, inputs)
+    return mean, _log_std(model.params, config)
+
+
+@jax.jit
+def _act(model: PolicyModel, observations: jax.Array, targets: jax.Array | None) -> jax.Array:
+    mean, _ = _mean_and_log_std(model, observations, targets)
+    bound = model.config.action_bound
+    return mean if bound is None else jnp.clip(mean, -bound, bound)
+
+
+@jax.jit
+def _log_prob(
+    model: PolicyModel, observations: jax.Array, actions: jax.Array, targets: jax.Array | None
+) -> jax.Array:
+    mean, log_std = _mean_and_log_std(model, observations, targets)
+    return -_gaussian_nll(mean, log_std, actions)
+
+
+def _batch_inputs(
+    model: PolicyModel, observations: Any, targets: Any
+) -> tuple[jax.Array, jax.Array | None, bool]:
+    """Validate and convert a batch (or one state); returns (obs, targets, was_single)."""
+    obs = np.asarray(observations, dtype=np.float32)
+    single = obs.ndim == 1
+    if single:
+        obs = obs[None]
+    if obs.ndim != 2 or obs.shape[1] != model.obs_dim:
+        raise SuperbError(
+            f"observations must have shape (batch, {model.obs_dim}), got {np.shape(observations)}"
+        )
+    if not model.config.conditioned:
+        return jnp.asarray(obs), None, single
+    if targets is None:
+        raise SuperbError("a return-conditioned policy needs target returns")
+    tgt = np.asarray(targets, dtype=np.float32)
+    if tgt.ndim == 0:
+        tgt = np.full(obs.shape[0], tgt, dtype=np.float32)
+    if tgt.shape != (obs.shape[0],):
+        raise SuperbError(f"targets must have shape ({obs.shape[0]},), got {tgt.shape}")
+    return jnp.asarray(obs), jnp.asarray(tgt), single
+
+
+def act(model: PolicyModel, observations: Any, targets: Any = None) -> np.ndarray:
+    """Mean actions for a batch of states ``(B, obs_dim)`` and target returns ``(B,)``.
+
+    A scalar target is used for the whole batch; one state ``(obs_dim,)`` gives one action.
+    ``targets`` is ignored by BC policies. The mean is clipped to ``±config.action_bound``.
+    """
+    obs, tgt, single = _batch_inputs(model, observations, targets)
+    actions = np.asarray(_act(model, obs, tgt))
+    return actions[0] if single else actions
+
+
+def log_prob(
+    model: PolicyModel, observations: Any, actions: Any, targets: Any = None
+) -> np.ndarray:
+    """Log-density of ``actions`` under the (unclipped) Gaussian policy, one per state."""
+    obs, tgt, single = _batch_inputs(model, observations, targets)
+    acts = np.asarray(actions, dtype=np.float32).reshape(obs.shape[0], -1)
+    if acts.shape[1] != model.act_dim:
+        raise SuperbError(f"actions must have {model.act_dim} columns, got {np.shape(actions)}")
+    values = np.asarray(_log_prob(model, obs, jnp.asarray(acts), tgt))
+    return values[0] if single else values
+
+
+def policy_std(model: PolicyModel) -> np.ndarray:
+    """The policy's standard deviation per action dimension (ones for ``mse``)."""
+    return np.exp(np.asarray(_log_std(model.params, model.config), dtype=np.float64))
+
+
+# ---------------------------------------------------------------------------- checkpoints
+
+
+def save_policy(
+    path: str | os.PathLike[str], model: PolicyModel, metadata: dict[str, Any] | None = None
+) -> None:
+    """Write the model (parameters, normalisation, config) and JSON-able user metadata."""
+    state = {
+        "params": model.params,
+        "obs_mean": model.obs_mean,
+        "obs_std": model.obs_std,
+        "ret_mean": model.ret_mean,
+        "ret_std": model.ret_std,
+        "loss_history": model.loss_history,
+    }
+    info = {
+        "kind": CHECKPOINT_KIND,
+        "config": model.config.to_json(),
+        "obs_dim": model.obs_dim,
+        "act_dim": model.act_dim,
+        "user": metadata or {},
+    }
+    save_checkpoint(path, jax.device_get(state), info)
+
+
+def _read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    state, info = load_checkpoint(path)
+    if info.get("kind") != CHECKPOINT_KIND:
+        raise DataError("kind", f"not a {CHECKPOINT_KIND} checkpoint", str(path))
+    return state, info
+
+
+def read_policy_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The user metadata stored by :func:`save_policy`."""
+    return _read(path)[1]["user"]
+
+
+def load_policy(path: str | os.PathLike[str]) -> PolicyModel:
+    """Read a policy written by :func:`save_policy`; the file holds everything needed."""
+    state, info = _read(path)
+    try:
+        config = PolicyConfig(**info["config"])
+        obs_dim, act_dim = int(info["obs_dim"]), int(info["act_dim"])
+    except (KeyError, TypeError, ValueError, SuperbError) as error:
+        raise DataError("config", f"invalid policy config: {error}", str(path)) from None
+    in_dim = obs_dim + int(config.conditioned)
+    expected = jax.eval_shape(lambda: _init_params(config, jax.random.key(0), in_dim, act_dim))
+    shapes = {
+        "params": jax.tree.map(lambda spec: spec.shape, expected),
+        "obs_mean": (obs_dim,),
+        "obs_std": (obs_dim,),
+        "ret_mean": (),
+        "ret_std": (),
+    }
+    arrays = {key: state.get(key) for key in shapes}
+    is_shape = lambda x: isinstance(x, tuple)  # noqa: E731 - shapes are the leaves here
+    if jax.tree.structure(shapes, is_leaf=is_shape) != jax.tree.structure(arrays):
+        raise DataError("state", "parameter names do not match the config", str(path))
+    try:
+        restored = jax.tree.map(_checked, arrays, shapes)
+    except ValueError as error:
+        raise DataError(
+            "state", f"parameters do not match the config: {error}", str(path)
+        ) from None
+    history = np.asarray(state.get("loss_history", np.zeros(0)), dtype=np.float32)
+    return PolicyModel(loss_history=jnp.asarray(history), config=config, **restored)
+
+
+def _checked(value: Any, shape: tuple[int, ...]) -> jax.Array:
+    """``value`` as a float32 array of ``shape``, or ValueError."""
+    array = np.asarray(value)
+    if array.shape != tuple(shape) or array.dtype != np.float32:
+        raise ValueError(f"expected float32 {tuple(shape)}, found {array.dtype} {array.shape}")
+    return jnp.asarray(array)

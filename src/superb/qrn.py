@@ -1,0 +1,572 @@
+"""Ensemble quantile regression network V(G|s) (paper Appendix B.1).
+
+An ensemble of independent ReLU MLPs, each mapping a normalised state to ``Q`` quantiles of the
+normalised return, trained with the Huber quantile loss of Dabney et al. (2018, QR-DQN) at the
+quantile midpoints ``tau_i = (2i - 1) / (2Q)``.
+
+Layout. Member parameters are stacked (leading axis = member) and every per-member function is
+``jax.vmap``-ed over that axis; one AdamW state per member, vmapped the same way. A whole
+training epoch is one jitted ``jax.lax.scan`` over minibatches, and every member draws its own
+minibatches (its own permutation of the data each epoch), so members differ by both their
+initialisation and their data order.
+
+Normalisation. Inputs use per-dimension dataset mean and standard deviation (a dimension whose
+std is below ``STD_FLOOR`` is treated as constant: std 1, so unseen values stay finite).
+Targets are first clipped to ``[clip_low, clip_high]`` when set, then normalised by their mean
+and std (same floor). ``kappa`` therefore acts on *normalised* targets. Statistics are computed
+and applied in float64 on the host; the networks run in float32.
+
+Note on ``kappa``: the minimiser of the Huber quantile loss is the tau-quantile only in the
+limit ``kappa -> 0``; for errors within ``kappa`` the loss is an asymmetric square, whose
+minimiser is an expectile. With ``kappa = 1`` on normalised targets (the paper's setting) a
+narrow conditional distribution is learned as expectile-like values, less spread than its
+quantiles. That is the paper's method, kept as is.
+
+Quantile order. The outputs of one member are not constrained to be ascending (QR outputs can
+cross); :func:`predict_quantiles` returns them raw and :func:`aggregate_top_k` sorts them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import os
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from superb.checkpoint import load_checkpoint, save_checkpoint
+from superb.errors import DataError, SuperbError
+
+__all__ = [
+    "AGGREGATES",
+    "QRNConfig",
+    "QRNModel",
+    "aggregate_top_k",
+    "ensemble_forward",
+    "huber_quantile_loss",
+    "init_params",
+    "load_qrn",
+    "load_qrn_with_metadata",
+    "predict_quantiles",
+    "propose_labels",
+    "quantile_midpoints",
+    "save_qrn",
+    "train_qrn",
+]
+
+AGGREGATES: tuple[str, ...] = ("mean", "min")
+STD_FLOOR = 1e-6
+CHECKPOINT_KIND = "superb-qrn-v1"
+
+Params = tuple[dict[str, jax.Array], ...]
+
+
+@dataclass(frozen=True)
+class QRNConfig:
+    """QRN hyperparameters; the defaults are the paper's AntMaze values (Appendix B.1).
+
+    ``hidden`` lists the hidden-layer widths (``()`` gives a linear model). ``clip_low`` and
+    ``clip_high`` clip the training targets (before normalisation), e.g. to AntMaze's feasible
+    ``[-1/(1-gamma), 0]``. ``predict_batch_size`` bounds the states per prediction chunk.
+    """
+
+    members: int = 5
+    hidden: tuple[int, ...] = (512, 512, 512)
+    num_quantiles: int = 20
+    kappa: float = 1.0
+    learning_rate: float = 1e-3
+    # Not stated in the paper. Its code builds on RvS (PyTorch), whose AdamW default is 1e-2;
+    # optax applies decoupled decay exactly as torch.optim.AdamW does (lr * wd * param).
+    weight_decay: float = 1e-2
+    batch_size: int = 1024
+    epochs: int = 5
+    clip_low: float | None = None
+    clip_high: float | None = None
+    predict_batch_size: int = 65536
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden", tuple(self.hidden))
+        for name in ("members", "num_quantiles", "batch_size", "predict_batch_size"):
+            _require(_is_int(getattr(self, name)) and getattr(self, name) >= 1, name, ">= 1")
+        _require(_is_int(self.epochs) and self.epochs >= 0, "epochs", ">= 0")
+        _require(
+            all(_is_int(h) and h >= 1 for h in self.hidden),
+            "hidden",
+            "a tuple of positive ints",
+        )
+        _require(_finite(self.kappa) and self.kappa > 0, "kappa", "a finite number > 0")
+        _require(
+            _finite(self.learning_rate) and self.learning_rate > 0,
+            "learning_rate",
+            "a finite number > 0",
+        )
+        _require(
+            _finite(self.weight_decay) and self.weight_decay >= 0,
+            "weight_decay",
+            "a finite number >= 0",
+        )
+        for name in ("clip_low", "clip_high"):
+            value = getattr(self, name)
+            _require(value is None or _finite(value), name, "None or a finite number")
+        if self.clip_low is not None and self.clip_high is not None:
+            _require(self.clip_low <= self.clip_high, "clip_low", "<= clip_high")
+
+    def to_json(self) -> dict[str, Any]:
+        """The fields as JSON-able values (``hidden`` as a list)."""
+        fields = dataclasses.asdict(self)
+        fields["hidden"] = list(self.hidden)
+        return fields
+
+    @classmethod
+    def from_json(cls, fields: dict[str, Any]) -> QRNConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(fields) - known)
+        if unknown:
+            raise SuperbError(f"unknown QRNConfig fields: {', '.join(unknown)}")
+        return cls(**{**fields, "hidden": tuple(fields.get("hidden", cls.hidden))})
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _finite(value: Any) -> bool:
+    numeric = isinstance(value, (int, float, np.integer, np.floating))
+    return numeric and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _require(ok: bool, name: str, what: str) -> None:
+    if not ok:
+        raise SuperbError(f"QRNConfig.{name} must be {what}")
+
+
+@struct.dataclass
+class QRNModel:
+    """A trained ensemble: stacked member parameters plus the normalisation statistics.
+
+    ``params[l]["w"]`` has shape ``(members, in, out)``, ``params[l]["b"]`` ``(members, out)``.
+    The statistics are float64 numpy arrays: ``obs_mean``/``obs_std`` of shape ``(obs_dim,)``,
+    ``target_mean``/``target_std`` scalars (0-d).
+    """
+
+    params: Params
+    obs_mean: np.ndarray
+    obs_std: np.ndarray
+    target_mean: np.ndarray
+    target_std: np.ndarray
+    config: QRNConfig = struct.field(pytree_node=False)
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.obs_mean.shape[0])
+
+
+# ----------------------------------------------------------------------------- loss
+
+
+def quantile_midpoints(num_quantiles: int) -> np.ndarray:
+    """``tau_i = (2i - 1) / (2Q)`` for ``i = 1..Q`` (float64)."""
+    return (2.0 * np.arange(1, num_quantiles + 1) - 1.0) / (2.0 * num_quantiles)
+
+
+def huber_quantile_loss(predictions: jax.Array, targets: jax.Array, kappa: float) -> jax.Array:
+    """Huber quantile loss of QR-DQN: summed over quantiles, averaged over the batch.
+
+    ``predictions`` ``(B, Q)`` are the quantile estimates theta_i, ``targets`` ``(B,)``. With
+    ``u = y - theta_i``: ``|tau_i - 1{u < 0}| * Huber_kappa(u) / kappa``, where
+    ``Huber_kappa(u) = u^2 / 2`` for ``|u| <= kappa`` and ``kappa (|u| - kappa / 2)`` beyond.
+    """
+    taus = jnp.asarray(quantile_midpoints(predictions.shape[-1]), dtype=predictions.dtype)
+    u = targets[:, None] - predictions
+    abs_u = jnp.abs(u)
+    huber = jnp.where(abs_u <= kappa, 0.5 * u * u, kappa * (abs_u - 0.5 * kappa))
+    weight = jnp.abs(taus - (u < 0).astype(predictions.dtype))
+    return jnp.mean(jnp.sum(weight * huber / kappa, axis=-1))
+
+
+# ----------------------------------------------------------------------------- network
+
+
+def init_params(key: jax.Array, obs_dim: int, config: QRNConfig) -> Params:
+    """Fresh stacked parameters, PyTorch ``nn.Linear`` style (the paper's code is PyTorch):
+    weights and biases uniform in ``+-1/sqrt(fan_in)``, independently per member."""
+    sizes = (obs_dim, *config.hidden, config.num_quantiles)
+    keys = jax.random.split(key, 2 * (len(sizes) - 1))
+    params = []
+    for layer, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
+        bound = 1.0 / math.sqrt(fan_in)
+        w = jax.random.uniform(
+            keys[2 * layer], (config.members, fan_in, fan_out), jnp.float32, -bound, bound
+        )
+        b = jax.random.uniform(
+            keys[2 * layer + 1], (config.members, fan_out), jnp.float32, -bound, bound
+        )
+        params.append({"w": w, "b": b})
+    return tuple(params)
+
+
+def _mlp(params: Params, x: jax.Array) -> jax.Array:
+    """One member: ``(B, obs_dim) -> (B, Q)`` on normalised values."""
+    for layer in params[:-1]:
+        x = jax.nn.relu(x @ layer["w"] + layer["b"])
+    return x @ params[-1]["w"] + params[-1]["b"]
+
+
+def ensemble_forward(params: Params, x: jax.Array) -> jax.Array:
+    """All members on the same normalised inputs: ``(B, obs_dim) -> (members, B, Q)``."""
+    return jax.vmap(_mlp, in_axes=(0, None))(params, x)
+
+
+# ----------------------------------------------------------------------------- training
+
+
+def _optimizer(config: QRNConfig) -> optax.GradientTransformation:
+    return optax.adamw(config.learning_rate, weight_decay=config.weight_decay)
+
+
+@partial(jax.jit, static_argnames=("config", "batch_size", "num_batches"), donate_argnums=(0, 1))
+def _train_epoch(
+    params: Params,
+    opt_state: Any,
+    key: jax.Array,
+    x: jax.Array,
+    y: jax.Array,
+    *,
+    config: QRNConfig,
+    batch_size: int,
+    num_batches: int,
+) -> tuple[Params, Any, jax.Array]:
+    """One epoch for every member, as one scan; returns the members' mean losses ``(M,)``."""
+    tx = _optimizer(config)
+    n = x.shape[0]
+    member_keys = jax.random.split(key, config.members)
+    order = jax.vmap(lambda k: jax.random.permutation(k, n))(member_keys)
+    order = order[:, : num_batches * batch_size].reshape(config.members, num_batches, batch_size)
+    order = jnp.swapaxes(order, 0, 1)  # (num_batches, members, batch)
+
+    def member_loss(member_params: Params, xb: jax.Array, yb: jax.Array) -> jax.Array:
+        return huber_quantile_loss(_mlp(member_params, xb), yb, config.kappa)
+
+    grad_fn = jax.vmap(jax.value_and_grad(member_loss))
+
+    def step(carry: tuple[Params, Any], idx: jax.Array) -> tuple[tuple[Params, Any], jax.Array]:
+        params, opt_state = carry
+        loss, grads = grad_fn(params, x[idx], y[idx])
+        updates, opt_state = jax.vmap(tx.update)(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), loss
+
+    (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), order)
+    return params, opt_state, jnp.mean(losses, axis=0)
+
+
+def _moments(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mean = values.mean(axis=0)
+    std = values.std(axis=0)
+    return mean, np.where(std < STD_FLOOR, 1.0, std)
+
+
+def _clip_targets(labels: np.ndarray, config: QRNConfig) -> np.ndarray:
+    if config.clip_low is None and config.clip_high is None:
+        return labels
+    return np.clip(labels, config.clip_low, config.clip_high)
+
+
+def _check_observations(observations: Any, obs_dim: int | None = None) -> np.ndarray:
+    obs = np.asarray(observations)
+    if obs.ndim != 2 or (obs_dim is not None and obs.shape[1] != obs_dim):
+        want = "(N, obs_dim)" if obs_dim is None else f"(N, {obs_dim})"
+        raise SuperbError(f"observations must have shape {want}, got {obs.shape}")
+    if not np.issubdtype(obs.dtype, np.number) or np.issubdtype(obs.dtype, np.complexfloating):
+        raise SuperbError(f"observations must be real numbers, got dtype {obs.dtype}")
+    return obs.astype(np.float64, copy=False)
+
+
+def _normalise(obs: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    return ((obs - mean) / std).astype(np.float32)
+
+
+def train_qrn(
+    observations: np.ndarray,
+    labels: np.ndarray,
+    config: QRNConfig,
+    seed: int,
+    *,
+    progress: bool = False,
+) -> QRNModel:
+    """Train a freshly initialised ensemble on ``(observations (N, D), labels (N,))``.
+
+    Each epoch every member sees ``N // batch_size`` minibatches of its own permutation (the
+    remainder is dropped, different samples each epoch); ``batch_size`` is capped at ``N``.
+    Deterministic: the same data, config and seed give bit-identical parameters on one device.
+    """
+    obs = _check_observations(observations)
+    n = obs.shape[0]
+    y = np.asarray(labels, dtype=np.float64)
+    if y.shape != (n,):
+        raise SuperbError(f"labels must have shape ({n},), got {y.shape}")
+    if n == 0:
+        raise SuperbError("cannot train a QRN on an empty dataset")
+    if not (np.isfinite(obs).all() and np.isfinite(y).all()):
+        raise SuperbError("observations and labels must be finite (no NaN or inf)")
+    if not _is_int(seed):
+        raise SuperbError(f"seed must be an int, got {seed!r}")
+
+    y = _clip_targets(y, config)
+    obs_mean, obs_std = _moments(obs)
+    target_mean, target_std = _moments(y)
+    x = jnp.asarray(_normalise(obs, obs_mean, obs_std))
+    t = jnp.asarray(((y - target_mean) / target_std).astype(np.float32))
+
+    init_key, data_key = jax.random.split(jax.random.key(int(seed)))
+    params = init_params(init_key, obs.shape[1], config)
+    opt_state = jax.vmap(_optimizer(config).init)(params)
+    batch_size = min(config.batch_size, n)
+    num_batches = n // batch_size
+
+    epochs: Iterable[int] = range(config.epochs)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        epochs = bar = tqdm(epochs, desc="QRN", unit="epoch")
+    for epoch in epochs:
+        params, opt_state, losses = _train_epoch(
+            params,
+            opt_state,
+            jax.random.fold_in(data_key, epoch),
+            x,
+            t,
+            config=config,
+            batch_size=batch_size,
+            num_batches=num_batches,
+        )
+        if bar is not None:
+            bar.set_postfix(loss=f"{float(jnp.mean(losses)):.4f}")
+    return QRNModel(
+        params=params,
+        obs_mean=obs_mean,
+        obs_std=obs_std,
+        target_mean=np.asarray(target_mean, dtype=np.float64),
+        target_std=np.asarray(target_std, dtype=np.float64),
+        config=config,
+    )
+
+
+# ----------------------------------------------------------------------------- prediction
+
+
+# Inside one compiled chunk, states go through the network SUB_BLOCK rows at a time
+# (``lax.map``): a 65536-row chunk's activations (members x 65536 x 512 float32 = 671 MB per
+# layer) would stream through memory between the GEMM and the bias/ReLU pass, 1024-row blocks
+# stay in cache.
+SUB_BLOCK = 1024
+
+
+def _blocked(fn: Callable[[jax.Array], jax.Array], x: jax.Array) -> jax.Array:
+    n = x.shape[0]
+    if n <= SUB_BLOCK or n % SUB_BLOCK:
+        return fn(x)
+    out = jax.lax.map(fn, x.reshape(n // SUB_BLOCK, SUB_BLOCK, x.shape[1]))
+    return out.reshape(n, *out.shape[2:])
+
+
+def _members_last(params: Params, x: jax.Array) -> jax.Array:
+    return jnp.swapaxes(ensemble_forward(params, x), 0, 1)  # (rows, members, Q)
+
+
+@jax.jit
+def _quantiles_normalised(params: Params, x: jax.Array) -> jax.Array:
+    return _blocked(partial(_members_last, params), x)
+
+
+def _chunk_size(n: int, limit: int) -> int:
+    """``limit``, or for fewer states the next power of two: few compiled shapes, < 2x padding."""
+    return min(limit, 1 << max(0, n - 1).bit_length())
+
+
+def _device_chunks(
+    model: QRNModel, observations: Any, device_fn: Callable[[jax.Array], jax.Array]
+) -> Iterator[np.ndarray]:
+    """``device_fn`` of the normalised states, chunk by chunk, trimmed to the real states.
+
+    ``device_fn`` maps ``(chunk, obs_dim)`` to an array whose leading axis is the chunk (the
+    padding rows are cut off on the host). Every chunk is padded to one shape so it compiles
+    once; the next chunk is dispatched before the previous one is copied back, so host and
+    device work overlap.
+    """
+    obs = _check_observations(observations, model.obs_dim)
+    n = obs.shape[0]
+    if n == 0:
+        return
+    chunk = _chunk_size(n, model.config.predict_batch_size)
+
+    def launch(start: int) -> tuple[int, jax.Array]:
+        block = _normalise(obs[start : start + chunk], model.obs_mean, model.obs_std)
+        count = block.shape[0]
+        if count < chunk:
+            block = np.concatenate([block, np.zeros((chunk - count, block.shape[1]), np.float32)])
+        return count, device_fn(jnp.asarray(block))
+
+    pending = launch(0)
+    for start in range(chunk, n + chunk, chunk):
+        count, out = pending
+        if start < n:
+            pending = launch(start)
+        yield np.asarray(out)[:count]
+
+
+def _denormalise(model: QRNModel, values: np.ndarray) -> np.ndarray:
+    return values.astype(np.float64) * model.target_std + model.target_mean
+
+
+def predict_quantiles(model: QRNModel, observations: np.ndarray) -> np.ndarray:
+    """Quantile estimates ``(N, members, Q)`` float64 in return units (de-normalised).
+
+    Raw network outputs: not sorted along Q (they can cross) and not clipped to
+    ``[clip_low, clip_high]``. Computed in chunks of ``predict_batch_size`` states; the result
+    itself takes ``8 * N * members * Q`` bytes (use :func:`propose_labels` for large N).
+    """
+    fn = partial(_quantiles_normalised, model.params)
+    blocks = [_denormalise(model, q) for q in _device_chunks(model, observations, fn)]
+    if not blocks:
+        return np.zeros((0, model.config.members, model.config.num_quantiles))
+    return np.concatenate(blocks, axis=0)
+
+
+def _check_aggregation(aggregate: str, top_k: Any, num_quantiles: int) -> None:
+    if aggregate not in AGGREGATES:
+        raise SuperbError(f"unknown aggregate '{aggregate}' (choose from {AGGREGATES})")
+    if not (_is_int(top_k) and 1 <= top_k <= num_quantiles):
+        raise SuperbError(f"top_k must be an int in [1, {num_quantiles}], got {top_k!r}")
+
+
+def _aggregate_top_k(xp: Any, q: Any, aggregate: str, top_k: int) -> Any:
+    """The one implementation, for numpy (``xp=np``) and on device (``xp=jnp``)."""
+    q = xp.sort(q, axis=2)
+    combined = q.mean(axis=1) if aggregate == "mean" else q.min(axis=1)
+    return combined[:, -top_k:].mean(axis=1)
+
+
+def aggregate_top_k(quantiles: np.ndarray, aggregate: str = "mean", top_k: int = 5) -> np.ndarray:
+    """Proposal per state from ``(N, members, Q)`` quantiles: ``(N,)`` float64.
+
+    Each member's quantiles are first sorted ascending (QR outputs can cross; sorting makes
+    "top k" mean the k largest values, whatever the crossing). Members are then combined per
+    quantile level by ``aggregate`` ("mean" for AntMaze, "min" for Gym; either keeps the
+    sorted order), and the mean of the last ``top_k`` levels is the proposal.
+    """
+    q = np.asarray(quantiles, dtype=np.float64)
+    if q.ndim != 3:
+        raise SuperbError(f"quantiles must have shape (N, members, Q), got {q.shape}")
+    _check_aggregation(aggregate, top_k, q.shape[2])
+    return _aggregate_top_k(np, q, aggregate, int(top_k))
+
+
+@partial(jax.jit, static_argnames=("aggregate", "top_k"))
+def _propose_normalised(params: Params, x: jax.Array, *, aggregate: str, top_k: int) -> jax.Array:
+    return _blocked(
+        lambda xb: _aggregate_top_k(jnp, _members_last(params, xb), aggregate, top_k), x
+    )
+
+
+def _aggregate_on_host() -> bool:
+    """On CPU, XLA's sort is ~10x slower than numpy's (0.44 s against 0.04 s for a 65536-state
+    chunk of 5 x 20 quantiles), so the chunk's quantiles come back and numpy aggregates them;
+    on an accelerator the aggregation stays on the device and only ``(chunk,)`` comes back."""
+    return jax.default_backend() == "cpu"
+
+
+def propose_labels(
+    model: QRNModel, observations: np.ndarray, *, aggregate: str = "mean", top_k: int = 5
+) -> np.ndarray:
+    """SUPERB label proposals ``(N,)`` float64: :func:`aggregate_top_k` of the quantiles.
+
+    Chunk by chunk (memory bounded by ``predict_batch_size`` for any N), aggregated on the
+    normalised float32 outputs and then de-normalised in float64: sorting, mean, min and the
+    top-k mean all commute with the positive affine de-normalisation, so this equals
+    ``aggregate_top_k(predict_quantiles(...))`` up to float32 rounding.
+    """
+    _check_aggregation(aggregate, top_k, model.config.num_quantiles)
+    top_k = int(top_k)
+    if _aggregate_on_host():
+        fn = partial(_quantiles_normalised, model.params)
+        chunks = _device_chunks(model, observations, fn)
+        parts = [_denormalise(model, _aggregate_top_k(np, q, aggregate, top_k)) for q in chunks]
+    else:
+        fn = partial(_propose_normalised, model.params, aggregate=aggregate, top_k=top_k)
+        parts = [_denormalise(model, p) for p in _device_chunks(model, observations, fn)]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+# ----------------------------------------------------------------------------- checkpoints
+
+
+def save_qrn(
+    path: str | os.PathLike[str], model: QRNModel, metadata: dict[str, Any] | None = None
+) -> None:
+    """Write ``model`` atomically (msgpack, no pickle); ``metadata`` (JSON-able) rides along."""
+    state = {
+        "params": [{"w": np.asarray(p["w"]), "b": np.asarray(p["b"])} for p in model.params],
+        "obs_mean": model.obs_mean,
+        "obs_std": model.obs_std,
+        "target_mean": model.target_mean,
+        "target_std": model.target_std,
+    }
+    meta = {"kind": CHECKPOINT_KIND, "config": model.config.to_json(), "user": metadata or {}}
+    save_checkpoint(path, state, meta)
+
+
+def load_qrn_with_metadata(path: str | os.PathLike[str]) -> tuple[QRNModel, dict[str, Any]]:
+    """Read a :func:`save_qrn` file: ``(model, the metadata passed to save_qrn)``.
+
+    Raises :class:`DataError` when the file is not a complete QRN checkpoint.
+    """
+    source = str(path)
+    state, meta = load_checkpoint(path)
+    if not isinstance(meta, dict) or meta.get("kind") != CHECKPOINT_KIND:
+        raise DataError("kind", f"not a {CHECKPOINT_KIND} checkpoint", source)
+    try:
+        config = QRNConfig.from_json(meta["config"])
+    except (KeyError, TypeError, SuperbError) as error:
+        raise DataError("config", f"invalid QRN config ({error})", source) from None
+    try:
+        stats = {k: np.asarray(state[k], dtype=np.float64) for k in _STAT_KEYS}
+        layers = state["params"]
+        params = tuple(
+            {"w": jnp.asarray(layers[str(i)]["w"]), "b": jnp.asarray(layers[str(i)]["b"])}
+            for i in range(len(layers))
+        )
+    except (KeyError, IndexError, TypeError, ValueError) as error:
+        raise DataError("state", f"missing or malformed entry ({error})", source) from None
+    obs_dim = stats["obs_mean"].shape[0] if stats["obs_mean"].ndim == 1 else -1
+    expected = _param_shapes(obs_dim, config)
+    actual = [(p["w"].shape, p["b"].shape) for p in params]
+    if obs_dim < 0 or actual != expected or stats["obs_std"].shape != (obs_dim,):
+        raise DataError("params", "shapes do not match the stored config", source)
+    if stats["target_mean"].shape != () or stats["target_std"].shape != ():
+        raise DataError("target_mean", "target statistics must be scalars", source)
+    model = QRNModel(params=params, **stats, config=config)
+    return model, meta.get("user", {})
+
+
+def load_qrn(path: str | os.PathLike[str]) -> QRNModel:
+    """Read a :func:`save_qrn` file; the stored config makes it self-contained."""
+    return load_qrn_with_metadata(path)[0]
+
+
+_STAT_KEYS = ("obs_mean", "obs_std", "target_mean", "target_std")
+
+
+def _param_shapes(obs_dim: int, config: QRNConfig) -> list[tuple[tuple[int, ...], ...]]:
+    sizes = (obs_dim, *config.hidden, config.num_quantiles)
+    m = config.members
+    return [((m, i, o), (m, o)) for i, o in itertools.pairwise(sizes)]

@@ -1,0 +1,228 @@
+"""Tables in the layout of the paper's Table 1, and plots (Figure 3a, 3b, training curves).
+
+Table cells are ``mean ± std`` over seeds of the last evaluation, with the best evaluation
+during training in brackets. Scores are D4RL normalized scores, or success rates in percent
+for the locally generated single-task mazes; the final distance to the goal (mazes) is given
+in a second table because success over a few episodes of a deterministic policy is often
+all-or-nothing.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from superb.atomic import atomic_path
+from superb.errors import SuperbError
+from superb.tables import markdown_table
+
+__all__ = ["load_results", "plot_all", "results_table"]
+
+
+def load_results(run_dir: str | Path) -> dict[str, Any]:
+    path = Path(run_dir) / "results.json"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise SuperbError(f"{path}: no such file (is {run_dir} a finished run?)") from None
+    except json.JSONDecodeError as error:
+        raise SuperbError(f"{path}: not valid JSON ({error.msg})") from None
+
+
+def _column_name(column: str) -> str:
+    from superb.experiment import column_name
+
+    return column_name(column)
+
+
+def _all_columns(results: list[dict[str, Any]]) -> list[str]:
+    seen: list[str] = []
+    for result in results:
+        seen += [c for c in result["columns"] if c not in seen]
+    order = {"bc": 0, "pbc": 1, "rvs": 2, "iql": 99}
+    return sorted(seen, key=lambda c: (order.get(c, 3), int(c[2:]) if c.startswith("sb") else 0))
+
+
+def _values(result: dict[str, Any], column: str, which: str, key: str) -> np.ndarray:
+    records = result["records"].get(column, [])
+    return np.array(
+        [r[which][key] for r in records if r.get(which) is not None and key in r[which]],
+        dtype=np.float64,
+    )
+
+
+def _cell(values: np.ndarray, best: np.ndarray | None = None, digits: int = 1) -> str:
+    if values.size == 0 or not np.isfinite(values).any():
+        return "-"
+    text = f"{np.nanmean(values):.{digits}f} ± {np.nanstd(values):.{digits}f}"
+    if best is not None and best.size and np.isfinite(best).any():
+        text += f" ({np.nanmean(best):.{digits}f})"
+    return text
+
+
+def results_table(results: list[dict[str, Any]]) -> str:
+    """Markdown: rows are datasets, columns methods; ``last ± std (best)`` over seeds."""
+    cols = _all_columns(results)
+    rows = []
+    for result in results:
+        seeds = len(result["seeds"])
+        row = [f"{result['dataset']} ({seeds} seed{'s' if seeds > 1 else ''})"]
+        row += [
+            _cell(_values(result, c, "last", "score"), _values(result, c, "best", "score"))
+            for c in cols
+        ]
+        rows.append(row)
+    text = markdown_table(["task", *map(_column_name, cols)], rows)
+    distances = []
+    for result in results:
+        row = [result["dataset"]]
+        row += [_cell(_values(result, c, "last", "final_distance"), digits=2) for c in cols]
+        distances.append(row)
+    if any(cell != "-" for row in distances for cell in row[1:]):
+        text += "\n\nFinal distance to the goal (mean ± std over seeds, last evaluation):\n\n"
+        text += markdown_table(["task", *map(_column_name, cols)], distances)
+    scores = {r.get("score") for r in results}
+    episodes = sorted({r.get("eval_episodes") for r in results})
+    unit = "success rate in %" if scores == {"success"} else "normalized score"
+    text += (
+        f"\n\nScores: {unit}, mean ± std over seeds of the last evaluation (best during "
+        f"training in brackets); {', '.join(map(str, episodes))} evaluation episodes each."
+    )
+    if not all(r.get("evaluated", True) for r in results):
+        text += " Datasets without a known evaluation environment have no scores."
+    return text
+
+
+# ---------------------------------------------------------------------------- plots
+def _save(fig: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_iterations(results: list[dict[str, Any]], path: Path) -> Path | None:
+    """Figure 3a: score against the number of SUPERB iterations (0 = RvS)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    drawn = False
+    for result in results:
+        points = []
+        for column in result["columns"]:
+            if column == "rvs" or column.startswith("sb"):
+                n = 0 if column == "rvs" else int(column[2:])
+                values = _values(result, column, "last", "score")
+                if values.size:
+                    points.append((n, values.mean(), values.std()))
+        if points:
+            points.sort()
+            x, mean, std = map(np.array, zip(*points, strict=True))
+            ax.errorbar(x, mean, yerr=std, marker="o", capsize=4, label=result["dataset"])
+            drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("SUPERB iterations (0 = RvS, Monte-Carlo labels)")
+    ax.set_ylabel("score (last evaluation, mean ± std over seeds)")
+    ax.set_title("Score vs. bootstrapping iterations (Figure 3a)")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_label_maps(run_dir: Path, path: Path, seed: int, bins: int = 48) -> Path | None:
+    """Figure 3b: the largest return label of the steps in each patch of the maze, per
+    iteration (observations' first two coordinates are the agent's xy in the mazes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels_path = run_dir / f"seed-{seed}" / "labels.npz"
+    if not labels_path.exists():
+        return None
+    with np.load(labels_path, allow_pickle=False) as archive:
+        obs = archive["observations"]
+        labels = [archive[f"labels_{n}"] for n in range(len(archive.files) - 1)]
+    if obs.ndim != 2 or obs.shape[1] < 2:
+        return None
+    xy = obs[:, :2].astype(np.float64)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    cells = np.clip(((xy - lo) / np.maximum(hi - lo, 1e-9) * bins).astype(int), 0, bins - 1)
+    flat = cells[:, 1] * bins + cells[:, 0]
+    vmin = min(float(np.min(lab)) for lab in labels)
+    vmax = max(float(np.max(lab)) for lab in labels)
+    fig, axes = plt.subplots(1, len(labels), figsize=(3.2 * len(labels), 3.4), squeeze=False)
+    for n, (ax, lab) in enumerate(zip(axes[0], labels, strict=True)):
+        grid = np.full(bins * bins, np.nan)
+        np.fmax.at(grid, flat, lab)
+        image = ax.imshow(
+            grid.reshape(bins, bins),
+            origin="lower",
+            extent=(lo[0], hi[0], lo[1], hi[1]),
+            vmin=vmin,
+            vmax=vmax,
+            cmap="viridis",
+        )
+        ax.set_title("Monte-Carlo labels" if n == 0 else f"after iteration {n}", fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="largest return label")
+    fig.suptitle("Largest return label per patch of the maze (Figure 3b)", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_curves(result: dict[str, Any], path: Path) -> Path | None:
+    """Score during policy training, one line per column (mean over seeds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    drawn = False
+    for column in result["columns"]:
+        curves = [r["curve"] for r in result["records"].get(column, []) if r.get("curve")]
+        if not curves or column == "iql":
+            continue
+        epochs = [e["epoch"] for e in curves[0]]
+        scores = np.array([[e["score"] for e in c] for c in curves if len(c) == len(epochs)])
+        ax.plot(epochs, scores.mean(axis=0), marker="o", label=_column_name(column))
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("policy training epoch")
+    ax.set_ylabel("score (mean over seeds)")
+    ax.set_title(f"Training curves: {result['dataset']}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_all(run_dirs: list[Path], out_dir: Path) -> list[Path]:
+    """Every plot for these runs into ``out_dir``; the paths written."""
+    results = [load_results(d) for d in run_dirs]
+    written = []
+    if (p := plot_iterations(results, out_dir / "iterations.png")) is not None:
+        written.append(p)
+    for run_dir, result in zip(run_dirs, results, strict=True):
+        name = Path(run_dir).name
+        if (p := plot_curves(result, out_dir / f"curves-{name}.png")) is not None:
+            written.append(p)
+        seed = result["seeds"][0]
+        if (p := plot_label_maps(Path(run_dir), out_dir / f"labels-{name}.png", seed)) is not None:
+            written.append(p)
+    return written

@@ -1,0 +1,71 @@
+"""Target returns g* for evaluating a return-conditioned policy (paper Section 3.5, App. B.2).
+
+Two practices, both pure (numpy in, numpy out) and batched over episodes, so an evaluator
+stepping many episodes in lockstep calls one function per step:
+
+Dynamic (SUPERB's default): at every step, ``g*(s) = top-quantile estimate of V(G|s) + delta``,
+the same ensemble aggregation and top-k average as the SUPERB label proposals.
+
+Static (the usual RvS / Decision-Transformer practice): pick ``g_0`` once, then after each
+reward ``r_t`` condition on what is left of it, ``g_{t+1} = (g_t - r_t) / gamma``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from superb.errors import SuperbError
+from superb.qrn import QRNModel, propose_labels
+
+__all__ = ["dynamic_targets", "initial_static_targets", "static_target_update"]
+
+
+def dynamic_targets(
+    model: QRNModel,
+    observations: np.ndarray,
+    *,
+    delta: float = 0.0,
+    aggregate: str = "mean",
+    top_k: int = 5,
+) -> np.ndarray:
+    """``(N,)`` float64 targets for the current states: the proposal of ``model`` plus ``delta``.
+
+    ``delta`` raises the target just above what V(G|s) predicts (tuned per environment).
+    """
+    if not _is_finite_number(delta):
+        raise SuperbError(f"delta must be a finite number, got {delta!r}")
+    return propose_labels(model, observations, aggregate=aggregate, top_k=top_k) + float(delta)
+
+
+def initial_static_targets(value: float, n: int) -> np.ndarray:
+    """``n`` episodes' starting targets, all ``value`` (float64)."""
+    if not _is_finite_number(value):
+        raise SuperbError(f"target value must be a finite number, got {value!r}")
+    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 0:
+        raise SuperbError(f"number of episodes must be an int >= 0, got {n!r}")
+    return np.full(int(n), float(value), dtype=np.float64)
+
+
+def static_target_update(targets: np.ndarray, rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """``(g - r) / gamma`` elementwise: the return still to collect after receiving ``r``.
+
+    After ``T`` steps from ``g_0`` this is ``(g_0 - sum_{t<T} gamma^t r_t) / gamma^T``.
+    With ``gamma = 1`` it is the undiscounted decrement ``g - r``.
+    """
+    if not (_is_finite_number(gamma) and 0.0 < gamma <= 1.0):
+        raise SuperbError(f"gamma must be in (0, 1], got {gamma!r}")
+    g = np.asarray(targets, dtype=np.float64)
+    r = np.asarray(rewards, dtype=np.float64)
+    if g.shape != r.shape:
+        raise SuperbError(f"targets {g.shape} and rewards {r.shape} must have the same shape")
+    return (g - r) / float(gamma)
+
+
+def _is_finite_number(value: object) -> bool:
+    return (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )

@@ -1,0 +1,96 @@
+"""Presets, overrides and JSON round trips of the stage configs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from superb.config import (
+    PRESETS,
+    SuperbConfig,
+    apply_overrides,
+    config_from_dict,
+    config_to_dict,
+    get_preset,
+)
+from superb.errors import SuperbError
+
+
+def test_paper_antmaze_values() -> None:
+    config = get_preset("paper-antmaze")
+    # Appendix B.1 / B.2 and Section 3.5, read off the paper.
+    assert (config.qrn.members, config.qrn.hidden, config.qrn.num_quantiles) == (
+        5,
+        (512, 512, 512),
+        20,
+    )
+    assert (config.qrn.kappa, config.qrn.batch_size, config.qrn.learning_rate) == (1.0, 1024, 1e-3)
+    assert config.qrn.epochs == 5
+    assert (config.augment.aggregate, config.augment.top_k) == ("mean", 5)
+    assert (config.labels.gamma, config.labels.reward_transform) == (0.997, "antmaze")
+    assert config.labels.end_rule == "paper" and config.labels.clip_targets
+    assert (config.policy.hidden, config.policy.epochs) == ((1024, 1024), 100)
+    gym = get_preset("paper-gym")
+    assert (gym.qrn.learning_rate, gym.qrn.epochs, gym.augment.aggregate) == (3e-4, 10, "min")
+    assert gym.policy.epochs == 400 and gym.labels.reward_transform == "identity"
+
+
+def test_quick_uses_bootstrap_rule_and_dataset_defaults() -> None:
+    labels = get_preset("quick").labels
+    assert labels.end_rule == "bootstrap"
+    assert labels.gamma is None and labels.reward_transform == "auto"
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_json_round_trip(name: str) -> None:
+    config = get_preset(name)
+    text = json.dumps(config_to_dict(config))
+    assert config_from_dict(json.loads(text)) == config
+
+
+def test_overrides() -> None:
+    config = apply_overrides(
+        get_preset("quick"),
+        [
+            "qrn.epochs=3",
+            "qrn.hidden=[64, 64]",
+            "labels.end_rule=paper",
+            "seed=7",
+            "policy.filter_top_fraction=0.1",
+            "labels.floor=null",
+            "targets.delta=2",
+        ],
+    )
+    assert config.qrn.epochs == 3 and config.qrn.hidden == (64, 64)
+    assert config.labels.end_rule == "paper" and config.seed == 7
+    assert config.policy.filter_top_fraction == 0.1 and config.labels.floor is None
+    assert config.targets.delta == 2.0 and isinstance(config.targets.delta, float)
+    assert get_preset("quick").qrn.epochs == 4  # presets are not mutated
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("qrn.epochz=3", "unknown config field 'qrn.epochz'"),
+        ("qrn.epochs=three", "qrn.epochs: expected an integer, got 'three'"),
+        ("qrn.epochs=1.5", "qrn.epochs: expected an integer"),
+        ("labels.end_rule=sometimes", "labels.end_rule must be one of"),
+        ("labels.gamma=1.5", "labels.gamma must be in (0, 1]"),
+        ("augment.aggregate=max", "augment.aggregate must be one of"),
+        ("policy.conditioned=1", "policy.conditioned: expected true or false"),
+        ("qrn", "is not of the form section.field=value"),
+        ("seed.x=1", "unknown config field 'seed.x'"),
+    ],
+)
+def test_bad_overrides(override: str, message: str) -> None:
+    with pytest.raises(SuperbError) as info:
+        apply_overrides(SuperbConfig(), [override])
+    assert message in str(info.value)
+
+
+def test_unknown_preset_and_field() -> None:
+    with pytest.raises(SuperbError, match="unknown preset 'fast'"):
+        get_preset("fast")
+    with pytest.raises(SuperbError, match=r"unknown config field 'qrn\.width'"):
+        config_from_dict({"qrn": {"width": 3}})

@@ -1,0 +1,196 @@
+"""`superb run`, `superb report`, resume and `superb augment`, end to end on a tiny maze."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from superb.cli import main
+
+TINY = [
+    "--set",
+    "qrn.members=2",
+    "--set",
+    "qrn.hidden=[16]",
+    "--set",
+    "qrn.epochs=1",
+    "--set",
+    "qrn.batch_size=256",
+    "--set",
+    "policy.hidden=[16]",
+    "--set",
+    "policy.epochs=2",
+    "--set",
+    "policy.batch_size=256",
+]
+DATASET = "pointmaze-medium-stitch-singletask"
+
+
+@pytest.fixture
+def data_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    home = tmp_path / "data"
+    monkeypatch.setenv("SUPERB_DATA", str(home))
+    return home
+
+
+def run_args(runs: Path) -> list[str]:
+    return [
+        "run",
+        "--dataset",
+        DATASET,
+        "--data-size",
+        "2000",
+        "--methods",
+        "bc,pbc,rvs,superb",
+        "--iterations",
+        "1,2",
+        "--episodes",
+        "2",
+        "--eval-every",
+        "1",
+        "--runs-dir",
+        str(runs),
+        "--quiet",
+        *TINY,
+    ]
+
+
+def invoke(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    out, err = capsys.readouterr()
+    assert info.value.code in (0, None), err
+    return out
+
+
+def only_run(runs: Path) -> Path:
+    (run_dir,) = runs.iterdir()
+    return run_dir
+
+
+def comparable(results: dict) -> dict:
+    """Results without wall times."""
+    records = {
+        column: [{k: v for k, v in record.items() if k != "seconds"} for record in column_records]
+        for column, column_records in results["records"].items()
+    }
+    return {**{k: v for k, v in results.items() if k != "wall_seconds"}, "records": records}
+
+
+def test_run_writes_everything_and_report_regenerates(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    runs = tmp_path / "runs"
+    out = invoke(run_args(runs), capsys)
+    run_dir = only_run(runs)
+    for name in (
+        "config.json",
+        "metrics.jsonl",
+        "metrics.csv",
+        "results.json",
+        "results.md",
+        "seed-0/labels.npz",
+        "seed-0/qrn-0.msgpack",
+        "seed-0/qrn-2.msgpack",
+        "seed-0/policy-bc.msgpack",
+        "seed-0/policy-sb2.msgpack",
+        "plots/iterations.png",
+    ):
+        assert (run_dir / name).is_file(), name
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["columns"] == ["bc", "pbc", "rvs", "sb1", "sb2"]
+    records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert {(r["column"], r["epoch"]) for r in records} == {
+        (c, e) for c in results["columns"] for e in (1, 2)
+    }  # periodic evaluation: after each of the 2 epochs
+    for record in results["records"]["sb2"]:
+        assert 0.0 <= record["last"]["score"] <= 100.0
+        assert record["best"]["score"] >= record["last"]["score"]
+    json.loads((run_dir / "config.json").read_text())
+    with np.load(run_dir / "seed-0" / "labels.npz") as labels:
+        # the paper's guarantee: augmented labels dominate the Monte-Carlo ones
+        assert (labels["labels_2"] >= labels["labels_0"] - 1e-9).all()
+        assert (labels["labels_1"] >= labels["labels_0"] - 1e-9).all()
+    table = (run_dir / "results.md").read_text().strip()
+    assert table in out
+    report = invoke(["report", str(run_dir), "--out", str(tmp_path / "plots")], capsys)
+    assert report.startswith(table)
+    assert (tmp_path / "plots" / "iterations.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_resume_after_kill_matches_uninterrupted(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    straight = tmp_path / "straight"
+    invoke(run_args(straight), capsys)
+    expected = json.loads((only_run(straight) / "results.json").read_text())
+
+    killed = tmp_path / "killed"
+    env = {**os.environ, "SUPERB_DATA": str(data_home)}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "superb.cli", *run_args(killed)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    marker = None
+    while time.monotonic() < deadline and process.poll() is None:
+        dirs = list(killed.glob("*/seed-0/rvs.json")) if killed.exists() else []
+        if dirs:
+            marker = dirs[0]
+            break
+        time.sleep(0.05)
+    assert marker is not None, "the run finished or failed before it could be killed"
+    process.send_signal(signal.SIGKILL)  # mid-run: after RvS, while SB(1) trains
+    process.wait()
+    run_dir = marker.parent.parent
+    assert not (run_dir / "results.json").exists()
+    invoke(["run", "--resume", str(run_dir), "--quiet"], capsys)
+    resumed = json.loads((run_dir / "results.json").read_text())
+    assert comparable(resumed) == comparable(expected)
+
+
+def test_augment_labels_equal_the_pipeline(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from superb.augment import run_superb, stage_seed
+    from superb.config import apply_overrides, get_preset
+    from superb.data import registry
+    from superb.data.io import read_dataset
+    from superb.experiment import resolve_labels
+
+    out = tmp_path / "augmented.npz"
+    overrides = [a for a in TINY if a != "--set"]
+    invoke(
+        ["augment", DATASET, str(out), "--iterations", "2", "--size", "2000", "--quiet", *TINY],
+        capsys,
+    )
+    augmented = read_dataset(out)
+    config = apply_overrides(get_preset("quick"), overrides)
+    data, spec = registry.load(DATASET, size=2000)
+    setup = resolve_labels(config, spec, data)
+    result = run_superb(
+        data,
+        setup,
+        config.qrn,
+        iterations=2,
+        aggregate=config.augment.aggregate,
+        top_k=config.augment.top_k,
+        seed=stage_seed(0, 10),
+        train_final_model=False,
+    )
+    np.testing.assert_array_equal(augmented.extras["returns_to_go"], result.labels[2])
+    np.testing.assert_array_equal(augmented.extras["monte_carlo_returns"], result.labels[0])
+    assert (augmented.extras["returns_to_go"] >= augmented.extras["monte_carlo_returns"]).all()
+    np.testing.assert_array_equal(augmented.observations, data.observations)
+    meta = json.loads(augmented.metadata["superb"])
+    assert meta["iterations"] == 2 and meta["config"]["qrn"]["epochs"] == 1

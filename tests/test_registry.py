@@ -1,0 +1,97 @@
+"""The registry: names, caching, and evaluation envs that agree with the datasets' labels."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from superb.data import registry
+from superb.errors import SuperbError
+
+
+@pytest.fixture(autouse=True)
+def data_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
+    return tmp_path / "data"
+
+
+def test_resolve_names() -> None:
+    spec = registry.resolve("pointmaze-large-stitch-singletask-task3")
+    assert (spec.task, spec.base_name, spec.score) == (3, "pointmaze-large-stitch", "success")
+    assert spec.env is not None and spec.env.env_id == "pointmaze-large-singletask-task3-v0"
+    assert registry.resolve("pointmaze-medium-navigate").env is None  # goal-conditioned
+    hopper = registry.resolve("hopper-random")
+    assert hopper.ref_scores == (-20.272305, 3234.3) and hopper.score == "d4rl"
+    assert registry.normalized_score(hopper, 3234.3, 0.0) == pytest.approx(100.0)
+    antmaze = registry.resolve("antmaze-medium-diverse-v2")
+    assert (antmaze.reward_transform, antmaze.gamma, antmaze.origin) == ("antmaze", 0.997, "d4rl")
+    with pytest.raises(SuperbError, match="unknown dataset 'pointmaze-tiny-stitch'"):
+        registry.resolve("pointmaze-tiny-stitch")
+    for name in registry.dataset_names():
+        assert registry.resolve(name).name == name
+
+
+def test_cache_is_reused(data_home: Path) -> None:
+    spec = registry.resolve("pointmaze-medium-stitch")
+    path = registry.generate(spec, 400, 3, progress=False)
+    assert path == data_home / "generated" / "pointmaze-medium-stitch-n400-s3.npz"
+    stamp = path.stat().st_mtime_ns
+    assert registry.generate(spec, 400, 3, progress=False) == path
+    assert path.stat().st_mtime_ns == stamp
+    single, _ = registry.load("pointmaze-medium-stitch-singletask", size=400, seed=3)
+    assert path.stat().st_mtime_ns == stamp  # the single-task variant relabels the same file
+    assert single.metadata["task_goal_xy"] == [20.0, 20.0]
+
+
+def test_missing_user_file_is_a_clear_error() -> None:
+    with pytest.raises(Exception, match=r"d4rl/antmaze-umaze-v2.hdf5: field 'file': not found"):
+        registry.load("antmaze-umaze-v2")
+
+
+def test_pointmaze_env_success_matches_labels() -> None:
+    """Every state labelled a success (reward 0) is a success in the evaluation env."""
+    data, spec = registry.load("pointmaze-medium-stitch-singletask", size=20_000, progress=False)
+    success = data.rewards == 0
+    assert 10 < success.sum() < data.num_steps  # both kinds present
+    env = registry.make_env(spec)
+    env.reset(seed=0)
+    unwrapped = env.unwrapped
+    rng = np.random.default_rng(0)
+    steps = np.concatenate([np.flatnonzero(success), rng.choice(np.flatnonzero(~success), 300)])
+    for t in steps:
+        unwrapped.set_xy(data.extras["qpos"][t])
+        assert unwrapped.compute_success() == bool(success[t]), t
+    # and the env's step reports it the same way, with reward success - 1
+    unwrapped.set_xy(data.extras["qpos"][np.flatnonzero(success)[0]])
+    _, reward, terminated, _, info = env.step(np.zeros(2, np.float32))
+    assert info["success"] == 1.0 and reward == 0.0 and terminated
+    env.close()
+
+
+def test_maze2d_env_rewards_match_labels() -> None:
+    data, spec = registry.load("maze2d-umaze", size=3_000, progress=False)
+    env = registry.make_env(spec)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == data.observations.shape[1:]
+    unwrapped = env.unwrapped
+    goal = np.asarray(unwrapped.goal)
+    next_xy = data.extras["infos/qpos"][1:, :2]
+    # the data's sparse reward is the env's own rule against the env's fixed evaluation goal
+    expected = (np.linalg.norm(next_xy - goal, axis=1) <= 0.45).astype(np.float64)
+    np.testing.assert_array_equal(data.rewards[:-1], expected)
+    assert data.rewards.sum() > 0
+    _, _, _, _, info = env.step(np.zeros(2, np.float32))
+    assert "goal_distance" in info and "success" in info
+    env.close()
+
+
+def test_locomotion_env_steps() -> None:
+    data, spec = registry.load("hopper-random", size=500, progress=False)
+    env = registry.make_env(spec)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == data.observations.shape[1:]
+    _, reward, *_ = env.step(np.zeros(data.actions.shape[1], np.float32))
+    assert np.isfinite(reward)
+    env.close()

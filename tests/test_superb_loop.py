@@ -1,0 +1,116 @@
+"""The deep SUPERB loop against exact tabular SUPERB, plus determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from superb.augment import (
+    label_setup,
+    monte_carlo_labels,
+    policy_training_labels,
+    run_superb,
+)
+from superb.data import Trajectories
+from superb.qrn import QRNConfig
+from superb.tabular import figure1_dataset, run_tabular_superb
+
+TINY_QRN = QRNConfig(members=2, hidden=(32, 32), num_quantiles=20, batch_size=64, epochs=150)
+
+
+def one_hot_figure1(copies: int) -> tuple[Trajectories, np.ndarray]:
+    """Figure 1's dataset repeated ``copies`` times, states one-hot encoded."""
+    table = figure1_dataset()
+    base = table.trajectories
+    reps = np.tile(np.arange(base.num_steps), copies)
+    states = table.states[reps]
+    eye = np.eye(len(table.state_names), dtype=np.float32)
+    starts = np.concatenate(
+        [base.episode_starts[:-1] + k * base.num_steps for k in range(copies)]
+        + [[copies * base.num_steps]]
+    )
+    data = Trajectories.from_arrays(
+        observations=eye[states],
+        actions=base.actions[reps],
+        rewards=base.rewards[reps],
+        terminals=base.terminals[reps],
+        episode_starts=starts,
+    )
+    return data, reps
+
+
+def test_deep_labels_match_tabular_on_figure1() -> None:
+    data, reps = one_hot_figure1(copies=32)
+    setup = label_setup(data, gamma=1.0, reward_transform="identity", end_rule="paper")
+    result = run_superb(
+        data,
+        setup,
+        TINY_QRN,
+        iterations=2,
+        aggregate="mean",
+        top_k=1,
+        clip_targets=False,
+        seed=0,
+        train_final_model=False,
+    )
+    exact = run_tabular_superb(figure1_dataset(), 2, 1.0, num_quantiles=20, top_k=1)
+    assert len(result.labels) == 3 and len(result.models) == 2
+    np.testing.assert_array_equal(result.labels[0], exact.labels[0][reps])  # Monte-Carlo
+    for n in (1, 2):
+        # top-1 of 20 quantiles ~ the max; tolerance for the Huber-quantile fit
+        np.testing.assert_allclose(result.labels[n], exact.labels[n][reps], atol=0.5)
+    # The optimal label appears only by stitching: 20 at s0 on the optimal path.
+    assert result.labels[1].max() == pytest.approx(20.0, abs=0.5)
+    assert result.labels[0].max() == 15.0
+
+
+def _tiny_maze_like(seed: int = 0) -> Trajectories:
+    rng = np.random.default_rng(seed)
+    n = 600
+    timeouts = np.zeros(n, dtype=bool)
+    timeouts[49::50] = True
+    return Trajectories.from_arrays(
+        observations=rng.normal(size=(n, 2)).astype(np.float32),
+        actions=rng.uniform(-1, 1, size=(n, 2)).astype(np.float32),
+        rewards=(rng.random(n) < 0.05).astype(np.float64),
+        timeouts=timeouts,
+    )
+
+
+def test_determinism_and_guarantees() -> None:
+    data = _tiny_maze_like()
+    setup = label_setup(data, gamma=0.99, reward_transform="antmaze", end_rule="bootstrap")
+    assert setup.floor == pytest.approx(-100.0) and setup.ceiling == 0.0
+    config = QRNConfig(members=2, hidden=(16,), batch_size=128, epochs=2)
+    runs = [run_superb(data, setup, config, iterations=2, seed=3) for _ in range(2)]
+    for a, b in zip(runs[0].labels, runs[1].labels, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for ma, mb in zip(runs[0].models, runs[1].models, strict=True):
+        for pa, pb in zip(_leaves(ma.params), _leaves(mb.params), strict=True):
+            np.testing.assert_array_equal(pa, pb)
+    other = run_superb(data, setup, config, iterations=1, seed=4)
+    assert not np.array_equal(other.labels[1], runs[0].labels[1])
+    # Every iteration's labels dominate the Monte-Carlo labels and stay in the feasible range.
+    mc = monte_carlo_labels(data, setup)
+    for labels in runs[0].labels:
+        assert (labels >= mc - 1e-9).all()
+        assert labels.max() <= setup.ceiling + 1e-9 and labels.min() >= setup.floor - 1e-9
+    assert len(runs[0].models) == 3  # a QRN per iteration plus the final one
+
+
+def _leaves(tree: object) -> list[np.ndarray]:
+    import jax
+
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
+
+
+def test_policy_training_labels_keep_original() -> None:
+    data = _tiny_maze_like()
+    setup = label_setup(data, gamma=0.9, reward_transform="antmaze")
+    config = QRNConfig(members=1, hidden=(8,), batch_size=256, epochs=1)
+    result = run_superb(data, setup, config, iterations=1, train_final_model=False)
+    steps, labels = policy_training_labels(result, 1)
+    np.testing.assert_array_equal(labels, result.labels[1])
+    steps, labels = policy_training_labels(result, 1, keep_original=True)
+    assert steps.size == 2 * data.num_steps
+    np.testing.assert_array_equal(labels[data.num_steps :], result.labels[0])
