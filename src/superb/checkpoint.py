@@ -17,7 +17,7 @@ from flax import serialization
 from superb.atomic import write_bytes
 from superb.errors import DataError
 
-__all__ = ["load_checkpoint", "save_checkpoint"]
+__all__ = ["checked_float32", "load_checkpoint", "load_kind", "save_checkpoint"]
 
 FORMAT = "superb-checkpoint-v1"
 
@@ -72,3 +72,21 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[
     if "state" not in payload:
         raise DataError("state", "missing", str(path))
     return payload["state"], metadata
+
+
+def load_kind(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """:func:`load_checkpoint`, refusing files whose metadata ``kind`` is not ``kind``."""
+    state, info = load_checkpoint(path)
+    if info.get("kind") != kind:
+        raise DataError("kind", f"not a {kind} checkpoint", str(path))
+    return state, info
+
+
+def checked_float32(value: Any, shape: tuple[int, ...]) -> Any:
+    """``value`` as a float32 JAX array of ``shape``; ValueError when it is not one."""
+    import jax.numpy as jnp
+
+    array = np.asarray(value)
+    if array.shape != tuple(shape) or array.dtype != np.float32:
+        raise ValueError(f"expected float32 {tuple(shape)}, found {array.dtype} {array.shape}")
+    return jnp.asarray(array)

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from superb.augment import END_RULES
+from superb.baselines.iql import IQLConfig, iql_preset
 from superb.errors import SuperbError
 from superb.policy import PolicyConfig
 from superb.qrn import AGGREGATES, QRNConfig
@@ -117,6 +118,7 @@ class SuperbConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     targets: TargetConfig = field(default_factory=TargetConfig)
+    iql: IQLConfig = field(default_factory=lambda: iql_preset("quick"))  # the IQL column
     seed: int = 0
 
 
@@ -127,6 +129,7 @@ def _paper_antmaze() -> SuperbConfig:
         augment=AugmentConfig(iterations=3, aggregate="mean", top_k=5),
         policy=PolicyConfig(hidden=(1024, 1024), epochs=100),
         targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=5),
+        iql=iql_preset("paper"),
     )
 
 
@@ -139,6 +142,7 @@ def _paper_gym() -> SuperbConfig:
         augment=AugmentConfig(iterations=3, aggregate="min", top_k=5),
         policy=PolicyConfig(hidden=(1024, 1024), epochs=400),
         targets=TargetConfig(rule="dynamic", aggregate="min", top_k=5),
+        iql=iql_preset("paper-locomotion"),
     )
 
 

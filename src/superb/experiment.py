@@ -68,7 +68,6 @@ class RunPlan:
     eval_episodes: int = 100
     eval_every: int = 0  # policy epochs between evaluations; 0: only after training
     pbc_fraction: float = 0.1
-    iql_preset: str = "quick"
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.methods) - set(METHODS))
@@ -324,7 +323,7 @@ def _column_record(
 
 def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
     from superb.baselines.iql import act as iql_act
-    from superb.baselines.iql import iql_preset, save_iql, train_iql_on
+    from superb.baselines.iql import save_iql, train_iql_on
     from superb.evaluate import TargetRule
 
     folder = _seed_dir(ctx, seed)
@@ -332,7 +331,7 @@ def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
     if done.exists():
         return json.loads(done.read_text())
     start = time.perf_counter()
-    config = replace(iql_preset(ctx.plan.iql_preset), discount=ctx.setup.gamma)
+    config = ctx.config.iql  # IQL's own discount (0.99), on the dataset's transformed rewards
     model = train_iql_on(
         ctx.data, config, stage_seed(seed, 40), rewards=ctx.setup.rewards, progress=ctx.progress
     )

@@ -47,7 +47,7 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.checkpoint import load_checkpoint, save_checkpoint
+from superb.checkpoint import checked_float32, load_kind, save_checkpoint
 from superb.errors import DataError, SuperbError
 
 __all__ = [
@@ -553,10 +553,7 @@ def save_policy(
 
 
 def _read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
-    state, info = load_checkpoint(path)
-    if info.get("kind") != CHECKPOINT_KIND:
-        raise DataError("kind", f"not a {CHECKPOINT_KIND} checkpoint", str(path))
-    return state, info
+    return load_kind(path, CHECKPOINT_KIND)
 
 
 def read_policy_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -586,18 +583,10 @@ def load_policy(path: str | os.PathLike[str]) -> PolicyModel:
     if jax.tree.structure(shapes, is_leaf=is_shape) != jax.tree.structure(arrays):
         raise DataError("state", "parameter names do not match the config", str(path))
     try:
-        restored = jax.tree.map(_checked, arrays, shapes)
+        restored = jax.tree.map(checked_float32, arrays, shapes)
     except ValueError as error:
         raise DataError(
             "state", f"parameters do not match the config: {error}", str(path)
         ) from None
     history = np.asarray(state.get("loss_history", np.zeros(0)), dtype=np.float32)
     return PolicyModel(loss_history=jnp.asarray(history), config=config, **restored)
-
-
-def _checked(value: Any, shape: tuple[int, ...]) -> jax.Array:
-    """``value`` as a float32 array of ``shape``, or ValueError."""
-    array = np.asarray(value)
-    if array.shape != tuple(shape) or array.dtype != np.float32:
-        raise ValueError(f"expected float32 {tuple(shape)}, found {array.dtype} {array.shape}")
-    return jnp.asarray(array)

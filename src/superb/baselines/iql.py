@@ -85,7 +85,7 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.checkpoint import load_checkpoint, save_checkpoint
+from superb.checkpoint import checked_float32, load_kind, save_checkpoint
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
 
@@ -737,23 +737,12 @@ def save_iql(
 
 
 def _read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
-    state, info = load_checkpoint(path)
-    if info.get("kind") != CHECKPOINT_KIND:
-        raise DataError("kind", f"not a {CHECKPOINT_KIND} checkpoint", str(path))
-    return state, info
+    return load_kind(path, CHECKPOINT_KIND)
 
 
 def read_iql_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The user metadata stored by :func:`save_iql`."""
     return _read(path)[1]["user"]
-
-
-def _checked(value: Any, shape: tuple[int, ...]) -> jax.Array:
-    """``value`` as a float32 array of ``shape``, or ValueError."""
-    array = np.asarray(value)
-    if array.shape != tuple(shape) or array.dtype != np.float32:
-        raise ValueError(f"expected float32 {tuple(shape)}, found {array.dtype} {array.shape}")
-    return jnp.asarray(array)
 
 
 def load_iql(path: str | os.PathLike[str]) -> IQLModel:
@@ -775,7 +764,7 @@ def load_iql(path: str | os.PathLike[str]) -> IQLModel:
     if jax.tree.structure(shapes, is_leaf=is_shape) != jax.tree.structure(arrays):
         raise DataError("state", "parameter names do not match the config", str(path))
     try:
-        restored = jax.tree.map(_checked, arrays, shapes)
+        restored = jax.tree.map(checked_float32, arrays, shapes)
     except ValueError as error:
         raise DataError(
             "state", f"parameters do not match the config: {error}", str(path)

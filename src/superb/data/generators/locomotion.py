@@ -25,12 +25,11 @@ each ``reset`` is seeded from it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from superb.errors import SuperbError
+from superb.data.generators._checks import require_choice, require_int
 
 __all__ = [
     "ENVS",
@@ -45,23 +44,11 @@ ENV_IDS = {"hopper": "Hopper-v5", "halfcheetah": "HalfCheetah-v5", "walker2d": "
 MAX_EPISODE_STEPS = 1000
 
 
-def _require_choice(name: str, value: object, choices: Sequence[str]) -> str:
-    if value not in choices:
-        raise SuperbError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
-    return str(value)
-
-
-def _require_int(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise SuperbError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def make_locomotion_env(env: str) -> Any:
     """The Gymnasium MuJoCo v5 env for ``env`` with its registered 1000-step limit."""
     import gymnasium
 
-    env = _require_choice("env", env, ENVS)
+    env = require_choice("env", env, ENVS)
     return gymnasium.make(ENV_IDS[env], max_episode_steps=MAX_EPISODE_STEPS)
 
 
@@ -76,9 +63,9 @@ def generate_locomotion_random(
         seed: seeds everything (``np.random.default_rng(seed)``).
         progress: show a tqdm bar over steps.
     """
-    name = _require_choice("env", env, ENVS)
-    n = _require_int("num_transitions", num_transitions, 1)
-    seed = _require_int("seed", seed, 0)
+    name = require_choice("env", env, ENVS)
+    n = require_int("num_transitions", num_transitions, 1)
+    seed = require_int("seed", seed, 0)
 
     from tqdm.auto import tqdm
 

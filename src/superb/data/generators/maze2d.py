@@ -55,8 +55,8 @@ from typing import Any
 
 import numpy as np
 
+from superb.data.generators._checks import require_choice, require_int, require_noise
 from superb.data.generators.pointmaze import bfs_distances
-from superb.errors import SuperbError
 
 __all__ = [
     "ENV_IDS",
@@ -95,24 +95,6 @@ _MAX_PLAN_STEPS = 100
 _MOVES = ((0, -1), (0, 1), (-1, 0), (1, 0))
 
 Cell = tuple[int, int]
-
-
-def _require_choice(name: str, value: object, choices: Sequence[str]) -> str:
-    if value not in choices:
-        raise SuperbError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
-    return str(value)
-
-
-def _require_int(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise SuperbError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _require_noise(value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value < math.inf:
-        raise SuperbError(f"noise must be a finite number >= 0, got {value!r}")
-    return float(value)
 
 
 def wall_grid(maze_map: Sequence[Sequence[Any]]) -> np.ndarray:
@@ -211,7 +193,7 @@ def maze2d_map(maze: str) -> np.ndarray:
     """The 0/1 wall grid of ``maze`` (Gymnasium-Robotics' maps, equal to D4RL's)."""
     from gymnasium_robotics.envs.maze import maps
 
-    maze = _require_choice("maze", maze, MAZES)
+    maze = require_choice("maze", maze, MAZES)
     layouts = {"umaze": maps.U_MAZE, "medium": maps.MEDIUM_MAZE, "large": maps.LARGE_MAZE}
     return wall_grid(layouts[maze])
 
@@ -229,8 +211,8 @@ def make_maze2d_env(maze: str, reward: str = "sparse", max_episode_steps: int | 
     import gymnasium_robotics
 
     gymnasium.register_envs(gymnasium_robotics)
-    maze = _require_choice("maze", maze, MAZES)
-    reward = _require_choice("reward", reward, REWARDS)
+    maze = require_choice("maze", maze, MAZES)
+    reward = require_choice("reward", reward, REWARDS)
     return gymnasium.make(
         ENV_IDS[maze],
         continuing_task=True,
@@ -275,12 +257,12 @@ def generate_maze2d(
         max_episode_steps: steps after which an unreached target is replaced (default D4RL v1's
             300 / 600 / 800).
     """
-    maze = _require_choice("maze", maze, MAZES)
-    reward = _require_choice("reward", reward, REWARDS)
-    n = _require_int("num_transitions", num_transitions, 1)
-    seed = _require_int("seed", seed, 0)
-    noise = _require_noise(noise)
-    limit = _require_int(
+    maze = require_choice("maze", maze, MAZES)
+    reward = require_choice("reward", reward, REWARDS)
+    n = require_int("num_transitions", num_transitions, 1)
+    seed = require_int("seed", seed, 0)
+    noise = require_noise(noise)
+    limit = require_int(
         "max_episode_steps",
         MAX_EPISODE_STEPS[maze] if max_episode_steps is None else max_episode_steps,
         1,

@@ -46,7 +46,6 @@ neighbour order, same strict comparison); the per-step cost is then the env step
 
 from __future__ import annotations
 
-import math
 import multiprocessing
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -55,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from superb.errors import SuperbError
+from superb.data.generators._checks import require_choice, require_int, require_noise
 
 __all__ = [
     "ACTION_NOISE",
@@ -84,27 +83,6 @@ _NEIGHBOURS = ((-1, 0), (0, -1), (1, 0), (0, 1))
 _KEYS = ("observations", "actions", "terminals", "qpos", "qvel", "goal_xy")
 
 Cell = tuple[int, int]
-
-
-# ----------------------------------------------------------------------------- validation
-
-
-def _require_choice(name: str, value: object, choices: Sequence[str]) -> str:
-    if value not in choices:
-        raise SuperbError(f"unknown {name} {value!r}; choose one of {', '.join(choices)}")
-    return str(value)
-
-
-def _require_int(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise SuperbError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _require_noise(value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value < math.inf:
-        raise SuperbError(f"noise must be a finite number >= 0, got {value!r}")
-    return float(value)
 
 
 # ----------------------------------------------------------------------------- grid helpers
@@ -246,8 +224,8 @@ class OracleSubgoal:
 
 def default_max_episode_steps(maze: str, kind: str) -> int:
     """Stored steps per episode in OGBench's datasets: stitch 201, navigate 1001 (giant 2001)."""
-    _require_choice("maze", maze, MAZES)
-    _require_choice("kind", kind, KINDS)
+    require_choice("maze", maze, MAZES)
+    require_choice("kind", kind, KINDS)
     if kind == "stitch":
         return 201
     return 2001 if maze == "giant" else 1001
@@ -263,7 +241,7 @@ def make_pointmaze_env(maze: str, max_episode_steps: int) -> Any:
     import gymnasium
     import ogbench  # noqa: F401  (registers the pointmaze envs)
 
-    _require_choice("maze", maze, MAZES)
+    require_choice("maze", maze, MAZES)
     return gymnasium.make(
         f"pointmaze-{maze}-v0", terminate_at_goal=False, max_episode_steps=max_episode_steps
     )
@@ -405,15 +383,15 @@ def generate_pointmaze(
         workers: processes stepping env copies in parallel (each with its own env; the output is
             identical for any number of workers).
     """
-    maze = _require_choice("maze", maze, MAZES)
-    kind = _require_choice("kind", kind, KINDS)
-    num_transitions = _require_int("num_transitions", num_transitions, 1)
-    seed = _require_int("seed", seed, 0)
-    noise = _require_noise(noise)
-    workers = _require_int("workers", workers, 1)
+    maze = require_choice("maze", maze, MAZES)
+    kind = require_choice("kind", kind, KINDS)
+    num_transitions = require_int("num_transitions", num_transitions, 1)
+    seed = require_int("seed", seed, 0)
+    noise = require_noise(noise)
+    workers = require_int("workers", workers, 1)
     if max_episode_steps is None:
         max_episode_steps = default_max_episode_steps(maze, kind)
-    steps = _require_int("max_episode_steps", max_episode_steps, 2)
+    steps = require_int("max_episode_steps", max_episode_steps, 2)
 
     from tqdm.auto import tqdm
 
