@@ -134,10 +134,14 @@ def gemm_reference(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps and repeats")
-    args = parser.parse_args()
+    report(parser.parse_args().quick)
+
+
+def report(quick: bool) -> None:
+    """Print the paper-size policy's throughput at batch 1024 and 16384 against the GEMM."""
     obs_dim, act_dim, hidden = 29, 8, (1024, 1024)  # paper-size AntMaze policy
-    runs = [(1024, 4), (16384, 1)] if args.quick else [(1024, 40), (16384, 4)]
-    repeats = 2 if args.quick else 5
+    runs = [(1024, 4), (16384, 1)] if quick else [(1024, 40), (16384, 4)]
+    repeats = 2 if quick else 5
     print(
         f"jax {jax.__version__} on {jax.devices()[0].platform} ({os.cpu_count()} cpus, "
         f"{platform.processor() or platform.machine()}); policy {obs_dim}+1 -> "

@@ -337,6 +337,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="small sizes, a smoke run")
     args = parser.parse_args(argv)
     report(QUICK if args.quick else PAPER)
+    import policy_throughput  # the script's folder is on sys.path
+
+    print("\nRvS policy (2 x 1024) training throughput")
+    print("-" * 72)
+    policy_throughput.report(args.quick)
 
 
 if __name__ == "__main__":

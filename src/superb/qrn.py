@@ -43,7 +43,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from superb.checkpoint import load_checkpoint, save_checkpoint
+from superb.checkpoint import checked_float32, load_kind, save_checkpoint
 from superb.errors import DataError, SuperbError
 
 __all__ = [
@@ -531,31 +531,31 @@ def load_qrn_with_metadata(path: str | os.PathLike[str]) -> tuple[QRNModel, dict
     Raises :class:`DataError` when the file is not a complete QRN checkpoint.
     """
     source = str(path)
-    state, meta = load_checkpoint(path)
-    if not isinstance(meta, dict) or meta.get("kind") != CHECKPOINT_KIND:
-        raise DataError("kind", f"not a {CHECKPOINT_KIND} checkpoint", source)
+    state, meta = load_kind(path, CHECKPOINT_KIND)
     try:
         config = QRNConfig.from_json(meta["config"])
     except (KeyError, TypeError, SuperbError) as error:
         raise DataError("config", f"invalid QRN config ({error})", source) from None
     try:
         stats = {k: np.asarray(state[k], dtype=np.float64) for k in _STAT_KEYS}
-        layers = state["params"]
-        params = tuple(
-            {"w": jnp.asarray(layers[str(i)]["w"]), "b": jnp.asarray(layers[str(i)]["b"])}
-            for i in range(len(layers))
-        )
+        layers = [state["params"][str(i)] for i in range(len(state["params"]))]
     except (KeyError, IndexError, TypeError, ValueError) as error:
         raise DataError("state", f"missing or malformed entry ({error})", source) from None
-    obs_dim = stats["obs_mean"].shape[0] if stats["obs_mean"].ndim == 1 else -1
-    expected = _param_shapes(obs_dim, config)
-    actual = [(p["w"].shape, p["b"].shape) for p in params]
-    if obs_dim < 0 or actual != expected or stats["obs_std"].shape != (obs_dim,):
+    obs_dim = stats["obs_mean"].shape[0] if stats["obs_mean"].ndim == 1 else 0
+    shapes = _param_shapes(obs_dim, config)
+    if not obs_dim or len(layers) != len(shapes) or stats["obs_std"].shape != (obs_dim,):
         raise DataError("params", "shapes do not match the stored config", source)
+    try:
+        params = tuple(
+            {"w": checked_float32(layer["w"], w_shape), "b": checked_float32(layer["b"], b_shape)}
+            for layer, (w_shape, b_shape) in zip(layers, shapes, strict=True)
+        )
+    except (KeyError, TypeError, ValueError) as error:
+        raise DataError("params", f"do not match the stored config: {error}", source) from None
     if stats["target_mean"].shape != () or stats["target_std"].shape != ():
         raise DataError("target_mean", "target statistics must be scalars", source)
-    model = QRNModel(params=params, **stats, config=config)
-    return model, meta.get("user", {})
+    user = meta.get("user", {})
+    return QRNModel(params=params, **stats, config=config), user if isinstance(user, dict) else {}
 
 
 def load_qrn(path: str | os.PathLike[str]) -> QRNModel:
