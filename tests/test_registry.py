@@ -95,3 +95,14 @@ def test_locomotion_env_steps() -> None:
     _, reward, *_ = env.step(np.zeros(data.actions.shape[1], np.float32))
     assert np.isfinite(reward)
     env.close()
+
+
+def test_vector_env_steps_all_copies() -> None:
+    spec = registry.resolve("pointmaze-medium-stitch-singletask")
+    envs = registry.make_vector_env(spec, 3)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (3, 2)
+    _, rewards, _, _, info = envs.step(np.zeros((3, 2), np.float32))
+    np.testing.assert_array_equal(rewards, [-1.0, -1.0, -1.0])  # far from the goal
+    assert info["success"].shape == (3,)
+    envs.close()

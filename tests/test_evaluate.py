@@ -1,0 +1,69 @@
+"""The lockstep evaluator on a tiny hand-made environment with known outcomes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from superb.evaluate import TargetRule, evaluate_policy, summarize
+
+
+class Corridor(gym.Env):
+    """Position x starts at 0; each step moves it by the action; reward -1 per step, 0 and
+    success (terminal) when x >= 3; truncated after 6 steps."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)
+    action_space = gym.spaces.Box(-1, 1, (1,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.x, self.t = 0.0, 0
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action: np.ndarray):
+        self.x += float(action[0])
+        self.t += 1
+        success = self.x >= 3
+        reward = 0.0 if success else -1.0
+        info = {"success": success, "goal_distance": max(0.0, 3 - self.x)}
+        return np.array([self.x], np.float32), reward, success, self.t >= 6 and not success, info
+
+
+def test_lockstep_outcomes_and_static_targets() -> None:
+    seen_targets: list[np.ndarray] = []
+
+    def policy(obs: np.ndarray, targets: np.ndarray | None) -> np.ndarray:
+        assert obs.shape == (3, 1)  # the whole batch every step
+        seen_targets.append(targets.copy())
+        speeds = np.array([[1.0], [0.5], [0.0]])  # reaches x=3 after 3 steps, 6 steps, never
+        return speeds
+
+    rule = TargetRule("static", value=-2.0, gamma=0.5, reward_transform="identity")
+    results = evaluate_policy(policy, rule, Corridor, 3, seed=10)
+    np.testing.assert_array_equal(results.lengths, [3, 6, 6])
+    np.testing.assert_array_equal(results.successes, [True, True, False])
+    np.testing.assert_array_equal(results.returns, [-2.0, -5.0, -6.0])
+    np.testing.assert_allclose(results.final_distances, [0.0, 0.0, 3.0])
+    np.testing.assert_array_equal(results.start_targets, [-2.0] * 3)
+    # static rule: g <- (g - r) / gamma with r = -1 (-2 is its fixed point at gamma 0.5)
+    rule = TargetRule("static", value=1.0, gamma=0.5, reward_transform="identity")
+    seen_targets.clear()
+    evaluate_policy(policy, rule, Corridor, 3, seed=10)
+    np.testing.assert_allclose(seen_targets[0], [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(seen_targets[1], [4.0, 4.0, 4.0])  # (1 + 1) / 0.5
+    np.testing.assert_allclose(seen_targets[2], [10.0, 10.0, 10.0])
+    # episode 0 ends on step 3 with reward 0: its target stops changing afterwards
+    assert seen_targets[3][0] == 10.0 and seen_targets[3][1] == 22.0
+    summary = summarize(results, lambda ret, success: 100 * success)
+    assert summary["success"] == pytest.approx(2 / 3) and summary["episodes"] == 3
+    assert summary["score"] == pytest.approx(200 / 3)
+
+
+def test_bc_gets_no_targets() -> None:
+    def policy(obs: np.ndarray, targets: np.ndarray | None) -> np.ndarray:
+        assert targets is None
+        return np.ones((len(obs), 1))
+
+    results = evaluate_policy(policy, TargetRule("none"), Corridor, 2)
+    assert results.successes.all() and np.isnan(results.start_targets).all()
