@@ -509,7 +509,7 @@ def run(
 
     from superb.config import apply_overrides, config_from_dict, config_to_dict, get_preset
     from superb.experiment import RunPlan, load_run_config, new_run_dir, run_experiment
-    from superb.report import plot_all, results_table
+    from superb.report import diagnostics_table, plot_all, results_table
 
     _setup_logging(quiet, log_level)
     start = time.perf_counter()
@@ -550,6 +550,9 @@ def run(
     typer.echo("")
     typer.echo(results_table([results]))
     typer.echo("")
+    if diagnostics := diagnostics_table(results):
+        typer.echo(diagnostics)
+        typer.echo("")
     for path in plots:
         typer.echo(f"plot: {path}")
     typer.echo(f"results: {run_dir / 'results.md'}, {run_dir / 'results.json'}")
@@ -562,10 +565,14 @@ def report(
     out: Annotated[Path | None, typer.Option(help="Folder for the plots.")] = None,
 ) -> None:
     """A Table-1 style Markdown table over runs, and the plots as PNG."""
-    from superb.report import load_results, plot_all, results_table
+    from superb.report import diagnostics_table, load_results, plot_all, results_table
 
     results = [load_results(d) for d in run_dirs]
     typer.echo(results_table(results))
+    for result in results:
+        if diagnostics := diagnostics_table(result):
+            typer.echo("")
+            typer.echo(diagnostics)
     for path in plot_all(list(run_dirs), out or (run_dirs[0] / "plots")):
         typer.echo(f"plot: {path}")
 

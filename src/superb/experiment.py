@@ -154,6 +154,7 @@ class Context:
     setup: Any  # LabelSetup
     progress: bool
     metrics: MetricsLog
+    truth: Any = None  # (true values, start xy, true start value) for single-task mazes
 
 
 def _seed_dir(ctx: Context, seed: int) -> Path:
@@ -189,6 +190,7 @@ def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
         load_model=load_model,
         save_model=save_model,
     )
+    _add_diagnostics(ctx, result)
     arrays = {f"labels_{n}": labels for n, labels in enumerate(result.labels)}
     arrays["observations"] = np.asarray(ctx.data.observations)
     with atomic_path(folder / "labels.npz") as tmp, tmp.open("wb") as handle:
@@ -196,6 +198,29 @@ def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
     for n, stats in enumerate(result.statistics):
         log.info("seed %d labels after iteration %d: %s", seed, n, _fmt(stats))
     return result
+
+
+def _add_diagnostics(ctx: Context, result: Any) -> None:
+    """Per iteration: calibration against the maze's true values, and the return model's
+    estimate (the dynamic target before delta) at the task's start state."""
+    from superb.diagnostics import calibration
+    from superb.qrn import propose_labels
+
+    if ctx.truth is None:
+        return
+    values, start, start_value = ctx.truth
+    targets = ctx.config.targets
+    for n, stats in enumerate(result.statistics):
+        stats.update({f"true_{k}": v for k, v in calibration(result.labels[n], values).items()})
+        stats["true_value_at_start"] = start_value
+        if n < len(result.models):
+            estimate = propose_labels(
+                result.models[n], start[None], aggregate=targets.aggregate, top_k=targets.top_k
+            )
+            stats["model_estimate_at_start"] = float(estimate[0])
+        near = np.linalg.norm(np.asarray(ctx.data.observations)[:, :2] - start, axis=1) < 2.0
+        if near.any():
+            stats["best_label_near_start"] = float(result.labels[n][near].max())
 
 
 def _fmt(stats: dict[str, float]) -> str:
@@ -408,13 +433,16 @@ def run_experiment(
         plan.dataset, size=plan.data_size, seed=plan.data_seed, progress=progress
     )
     setup = resolve_labels(config, spec, data)
+    from superb.diagnostics import task_true_values
+
+    truth = task_true_values(data, spec, setup.gamma) if spec is not None else None
     metrics = MetricsLog(run_dir)
     cols = columns(plan)
     records: dict[str, dict[int, dict[str, Any]]] = {c: {} for c in cols}
     label_stats: dict[int, list[dict[str, float]]] = {}
     try:
         for seed in plan.seeds:
-            ctx = Context(plan, config, run_dir, data, spec, setup, progress, metrics)
+            ctx = Context(plan, config, run_dir, data, spec, setup, progress, metrics, truth)
             need_labels = any(c == "rvs" or c.startswith("sb") for c in cols)
             result = None
             if need_labels:
@@ -450,7 +478,9 @@ def run_experiment(
         "wall_seconds": time.perf_counter() - start,
     }
     write_text(run_dir / "results.json", json.dumps(results, indent=1, sort_keys=True))
-    from superb.report import results_table
+    from superb.report import diagnostics_table, results_table
 
-    write_text(run_dir / "results.md", results_table([results]) + "\n")
+    diagnostics = diagnostics_table(results)
+    text = results_table([results]) + ("\n\n" + diagnostics if diagnostics else "")
+    write_text(run_dir / "results.md", text + "\n")
     return results

@@ -96,6 +96,30 @@ def results_table(results: list[dict[str, Any]]) -> str:
     return text
 
 
+def diagnostics_table(result: dict[str, Any]) -> str:
+    """Per iteration and seed: label statistics, calibration against the maze's true values,
+    and the return model's estimate at the task's start (empty when there are none)."""
+    columns = [
+        ("mean", "label mean"),
+        ("q95", "label q95"),
+        ("best_label_near_start", "best label near start"),
+        ("model_estimate_at_start", "V estimate at start"),
+        ("true_value_at_start", "true value at start"),
+        ("true_mean_error", "mean error vs true"),
+        ("true_over_fraction", "overestimated"),
+    ]
+    rows = []
+    for seed, per_iteration in sorted(result.get("label_statistics", {}).items()):
+        for n, stats in enumerate(per_iteration):
+            rows.append([seed, n, *(stats.get(key, float("nan")) for key, _ in columns)])
+    if not rows:
+        return ""
+    present = [i for i, (key, _) in enumerate(columns) if any(np.isfinite(r[2 + i]) for r in rows)]
+    headers = ["seed", "iteration", *(columns[i][1] for i in present)]
+    body = [[r[0], r[1], *(f"{r[2 + i]:.4g}" for i in present)] for r in rows]
+    return "Labels per SUPERB iteration (0 = Monte-Carlo):\n\n" + markdown_table(headers, body)
+
+
 # ---------------------------------------------------------------------------- plots
 def _save(fig: Any, path: Path) -> Path:
     import matplotlib.pyplot as plt

@@ -1,0 +1,140 @@
+"""Diagnostics that explain a run without rerunning it: true values in mazes, and how well the
+return labels are calibrated against them.
+
+**True optimal value of a maze state.** With single-task rewards (``-1`` per step, ``0`` on
+reaching the goal, success states terminal), a state ``T`` steps from the goal has value
+``-(1 - gamma^T) / (1 - gamma)``. ``T`` comes from the maze geometry: the shortest path from
+the state to the goal over free cells (breadth-first over the grid: one cell step is one maze
+unit; within the start cell, the straight line to the cell's centre is added) less the goal
+tolerance, travelled at the agent's maximum speed. It is a good approximation, not exact: a
+real optimal path can cut corners, which makes the true value slightly higher.
+
+**Calibration.** SUPERB's failure mode is overestimation: the max in the backward induction
+and the top quantiles of the return model are biased upwards, and the bias compounds over
+iterations. :func:`calibration` summarises labels against true values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+__all__ = ["calibration", "grid_distances", "maze_true_values", "value_of_steps"]
+
+
+def grid_distances(maze_map: np.ndarray, goal_ij: tuple[int, int]) -> np.ndarray:
+    """Breadth-first distance in cells from ``goal_ij`` over free cells (0); -1 elsewhere."""
+    maze_map = np.asarray(maze_map)
+    distances = np.full(maze_map.shape, -1, dtype=np.int64)
+    if maze_map[goal_ij] != 0:
+        raise ValueError(f"goal cell {goal_ij} is a wall")
+    distances[goal_ij] = 0
+    frontier = [tuple(goal_ij)]
+    while frontier:
+        next_frontier = []
+        for i, j in frontier:
+            for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                ni, nj = i + di, j + dj
+                if (
+                    0 <= ni < maze_map.shape[0]
+                    and 0 <= nj < maze_map.shape[1]
+                    and maze_map[ni, nj] == 0
+                    and distances[ni, nj] < 0
+                ):
+                    distances[ni, nj] = distances[i, j] + 1
+                    next_frontier.append((ni, nj))
+        frontier = next_frontier
+    return distances
+
+
+def value_of_steps(steps: np.ndarray, gamma: float) -> np.ndarray:
+    """``-(1 - gamma^T) / (1 - gamma)``: the return of ``T`` steps of reward -1, then 0."""
+    steps = np.asarray(steps, dtype=np.float64)
+    if gamma == 1.0:
+        return -steps
+    return -(1.0 - gamma**steps) / (1.0 - gamma)
+
+
+def maze_true_values(
+    positions_xy: np.ndarray,
+    maze_map: np.ndarray,
+    goal_xy: np.ndarray,
+    *,
+    xy_to_ij: Callable[[np.ndarray], tuple[int, int]],
+    ij_to_xy: Callable[[tuple[int, int]], np.ndarray],
+    maze_unit: float,
+    max_speed: float,
+    gamma: float,
+    goal_tolerance: float,
+) -> np.ndarray:
+    """The (approximate) optimal value of every position; ``-1/(1-gamma)`` where unreachable."""
+    positions_xy = np.asarray(positions_xy, dtype=np.float64)
+    goal_xy = np.asarray(goal_xy, dtype=np.float64)
+    distances = grid_distances(maze_map, tuple(xy_to_ij(goal_xy)))
+    cells = np.array([xy_to_ij(p) for p in positions_xy], dtype=np.int64)
+    centres = np.array([ij_to_xy(tuple(c)) for c in cells], dtype=np.float64)
+    cell_distance = distances[cells[:, 0], cells[:, 1]].astype(np.float64)
+    goal_centre = np.asarray(ij_to_xy(tuple(xy_to_ij(goal_xy))), dtype=np.float64)
+    # to the own cell's centre, centre to centre along the grid, then to the goal point
+    via_grid = (
+        np.linalg.norm(positions_xy - centres, axis=1)
+        + cell_distance * maze_unit
+        + np.linalg.norm(goal_centre - goal_xy)
+    )
+    length = np.where(cell_distance == 0, np.linalg.norm(positions_xy - goal_xy, axis=1), via_grid)
+    steps = np.ceil(np.maximum(length - goal_tolerance, 0.0) / max_speed)
+    values = value_of_steps(steps, gamma)
+    unreachable = cell_distance < 0
+    values[unreachable] = -1.0 / (1.0 - gamma) if gamma < 1 else -np.inf
+    return values
+
+
+def calibration(
+    labels: np.ndarray, true_values: np.ndarray, margin: float = 1.0
+) -> dict[str, float]:
+    """Labels against true values: bias, spread, and how many overestimate by more than
+    ``margin`` (in return units)."""
+    error = np.asarray(labels, dtype=np.float64) - np.asarray(true_values, dtype=np.float64)
+    return {
+        "mean_error": float(error.mean()),
+        "median_error": float(np.median(error)),
+        "rmse": float(np.sqrt(np.mean(error**2))),
+        "over_fraction": float(np.mean(error > margin)),
+        "under_fraction": float(np.mean(error < -margin)),
+        "max_over": float(error.max()),
+    }
+
+
+def task_true_values(
+    data: Any, spec: Any, gamma: float
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """For a single-task OGBench maze: the true value of every dataset state, the task's start
+    position and its true value; None for other datasets. The maximum speed is the data's
+    largest step."""
+    from superb.data import registry
+
+    if getattr(spec, "task", None) is None or getattr(spec, "env", None) is None:
+        return None
+    env = registry.make_env(spec)
+    try:
+        env.reset(seed=0)
+        maze = env.unwrapped
+        xy = np.asarray(data.observations, dtype=np.float64)[:, :2]
+        step_lengths = np.linalg.norm(data.successor_observations()[:, :2] - xy, axis=1)
+        start = np.asarray(maze.task_infos[maze.cur_task_id - 1]["init_xy"], dtype=np.float64)
+        values = maze_true_values(
+            np.vstack([xy, start[None]]),
+            maze.maze_map,
+            np.asarray(maze.cur_goal_xy),
+            xy_to_ij=lambda p: tuple(maze.xy_to_ij(p)),
+            ij_to_xy=lambda ij: np.asarray(maze.ij_to_xy(ij)),
+            maze_unit=float(maze._maze_unit),
+            max_speed=float(step_lengths.max()),
+            gamma=gamma,
+            goal_tolerance=float(maze._goal_tol),
+        )
+    finally:
+        env.close()
+    return values[:-1], start, float(values[-1])
