@@ -67,3 +67,16 @@ def test_bc_gets_no_targets() -> None:
 
     results = evaluate_policy(policy, TargetRule("none"), Corridor, 2)
     assert results.successes.all() and np.isnan(results.start_targets).all()
+
+
+def test_clipped_static_targets_stay_feasible() -> None:
+    seen: list[np.ndarray] = []
+
+    def policy(obs: np.ndarray, targets: np.ndarray | None) -> np.ndarray:
+        seen.append(targets.copy())
+        return np.zeros((len(obs), 1))
+
+    # -1 rewards push (g - r) / gamma upwards; clipped at the best feasible return 0
+    rule = TargetRule("static", value=-1.0, gamma=0.5, low=-10.0, high=0.0)
+    evaluate_policy(policy, rule, Corridor, 1)
+    np.testing.assert_array_equal([t[0] for t in seen], [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0])

@@ -103,6 +103,7 @@ class TargetConfig:
     top_k: int = 5
     aggregate: str = "mean"
     static_value: float | None = None  # static rule's start target; None: the largest label
+    clip: bool = False  # clip targets to the feasible returns [floor, ceiling] every step
 
     def __post_init__(self) -> None:
         _choice("targets", "rule", self.rule, TARGET_RULES)

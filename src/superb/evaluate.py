@@ -41,13 +41,20 @@ class TargetRule:
     value: float = 0.0  # static start target
     gamma: float = 1.0
     reward_transform: str = "identity"
+    # Targets are clipped to the feasible returns [low, high]: with -1 rewards the static rule
+    # (g - r) / gamma grows past the best possible return 0, asking for the impossible.
+    low: float = -np.inf
+    high: float = np.inf
 
     def initial(self, observations: np.ndarray) -> np.ndarray | None:
         if self.kind == "none":
             return None
         if self.kind == "static":
-            return np.full(len(observations), float(self.value))
+            return self._clip(np.full(len(observations), float(self.value)))
         return self._dynamic(observations)
+
+    def _clip(self, targets: np.ndarray) -> np.ndarray:
+        return np.clip(targets, self.low, self.high)
 
     def update(
         self, targets: np.ndarray | None, observations: np.ndarray, rewards: np.ndarray
@@ -57,16 +64,24 @@ class TargetRule:
         if self.kind == "static":
             from superb.targets import static_target_update
 
-            return static_target_update(
-                targets, transform_rewards(rewards, self.reward_transform), self.gamma
+            return self._clip(
+                static_target_update(
+                    targets, transform_rewards(rewards, self.reward_transform), self.gamma
+                )
             )
         return self._dynamic(observations)
 
     def _dynamic(self, observations: np.ndarray) -> np.ndarray:
         from superb.targets import dynamic_targets
 
-        return dynamic_targets(
-            self.model, observations, delta=self.delta, aggregate=self.aggregate, top_k=self.top_k
+        return self._clip(
+            dynamic_targets(
+                self.model,
+                observations,
+                delta=self.delta,
+                aggregate=self.aggregate,
+                top_k=self.top_k,
+            )
         )
 
 

@@ -259,9 +259,15 @@ def _target_rule(ctx: Context, model: Any, labels: np.ndarray | None) -> Any:
     from superb.evaluate import TargetRule
 
     cfg = ctx.config.targets
+    bounds = {"low": ctx.setup.floor, "high": ctx.setup.ceiling} if cfg.clip else {}
     if cfg.rule == "dynamic":
         return TargetRule(
-            "dynamic", model=model, delta=cfg.delta, aggregate=cfg.aggregate, top_k=cfg.top_k
+            "dynamic",
+            model=model,
+            delta=cfg.delta,
+            aggregate=cfg.aggregate,
+            top_k=cfg.top_k,
+            **bounds,
         )
     value = cfg.static_value if cfg.static_value is not None else float(np.max(labels))
     return TargetRule(
@@ -269,6 +275,7 @@ def _target_rule(ctx: Context, model: Any, labels: np.ndarray | None) -> Any:
         value=value + cfg.delta,
         gamma=ctx.setup.gamma,
         reward_transform=ctx.setup.reward_transform,
+        **bounds,
     )
 
 
