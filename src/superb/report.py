@@ -131,36 +131,41 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 def plot_iterations(results: list[dict[str, Any]], path: Path) -> Path | None:
-    """Figure 3a: score against the number of SUPERB iterations (0 = RvS)."""
+    """Figure 3a: score against the number of SUPERB iterations (0 = RvS), and beside it the
+    final distance to the goal where the task has one (success alone is often all-or-none)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    drawn = False
-    for result in results:
+    def series(result: dict[str, Any], key: str) -> list[tuple[int, float, float]]:
         points = []
         for column in result["columns"]:
             if column == "rvs" or column.startswith("sb"):
-                n = 0 if column == "rvs" else int(column[2:])
-                values = _values(result, column, "last", "score")
-                if values.size:
-                    points.append((n, values.mean(), values.std()))
-        if points:
-            points.sort()
-            x, mean, std = map(np.array, zip(*points, strict=True))
-            ax.errorbar(x, mean, yerr=std, marker="o", capsize=4, label=result["dataset"])
-            drawn = True
-    if not drawn:
-        plt.close(fig)
+                values = _values(result, column, "last", key)
+                if values.size and np.isfinite(values).all():
+                    n = 0 if column == "rvs" else int(column[2:])
+                    points.append((n, float(values.mean()), float(values.std())))
+        return sorted(points)
+
+    panels = [("score", "score (mean ± std over seeds)")]
+    if any(series(r, "final_distance") for r in results):
+        panels.append(("final_distance", "final distance to the goal"))
+    if not any(series(r, "score") for r in results):
         return None
-    ax.set_xlabel("SUPERB iterations (0 = RvS, Monte-Carlo labels)")
-    ax.set_ylabel("score (last evaluation, mean ± std over seeds)")
-    ax.set_title("Score vs. bootstrapping iterations (Figure 3a)")
-    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4), squeeze=False)
+    for ax, (key, label) in zip(axes[0], panels, strict=True):
+        for result in results:
+            points = series(result, key)
+            if points:
+                x, mean, std = map(np.array, zip(*points, strict=True))
+                ax.errorbar(x, mean, yerr=std, marker="o", capsize=4, label=result["dataset"])
+        ax.set_xlabel("SUPERB iterations (0 = RvS, Monte-Carlo labels)")
+        ax.set_ylabel(label)
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle("Last evaluation vs. bootstrapping iterations (Figure 3a)")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -218,8 +223,8 @@ def plot_curves(result: dict[str, Any], path: Path) -> Path | None:
     drawn = False
     for column in result["columns"]:
         curves = [r["curve"] for r in result["records"].get(column, []) if r.get("curve")]
-        if not curves or column == "iql":
-            continue
+        if not curves or column == "iql" or len(curves[0]) < 2:
+            continue  # one evaluation is not a curve (see --eval-every)
         epochs = [e["epoch"] for e in curves[0]]
         scores = np.array([[e["score"] for e in c] for c in curves if len(c) == len(epochs)])
         ax.plot(epochs, scores.mean(axis=0), marker="o", label=_column_name(column))
