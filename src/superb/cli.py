@@ -472,6 +472,7 @@ def _setup_logging(quiet: bool, level: str) -> None:
     logging.basicConfig(
         level=logging.WARNING if quiet else numeric, format="%(levelname)s %(message)s"
     )
+    logging.getLogger("jax").setLevel(logging.WARNING)  # no "unable to initialize TPU" chatter
 
 
 @app.command("run")
