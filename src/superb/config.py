@@ -14,7 +14,8 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
 ``quick``
     Sized for a 2-core CPU (DESIGN.md section 9): QRN 3 x (3 x 256) for 4 epochs, policy
     2 x 256 for 10 epochs, the ``bootstrap`` end-of-episode rule, the dataset's own reward
-    transform and discount (0.997 for the point mazes).
+    transform and discount (0.997 for the point mazes); proposals average the top 2 of 20
+    quantiles, targets are the top quantile + 20 (measured in experiments/README.md).
 
 Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
 """
@@ -151,9 +152,12 @@ def _quick() -> SuperbConfig:
     return SuperbConfig(
         labels=LabelConfig(end_rule="bootstrap"),
         qrn=QRNConfig(members=3, hidden=(256, 256, 256), epochs=4),
-        augment=AugmentConfig(iterations=3, aggregate="mean", top_k=5),
+        # Chosen by the demo screen (experiments/README.md): proposals from the top 2 of 20
+        # quantiles propagate labels about one episode per iteration without saturating them;
+        # targets from the top quantile + 20 ask for the returns the labels actually reach.
+        augment=AugmentConfig(iterations=3, aggregate="mean", top_k=2),
         policy=PolicyConfig(hidden=(256, 256), epochs=10),
-        targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=5),
+        targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=1, delta=20.0),
     )
 
 
