@@ -17,7 +17,7 @@ from flax import serialization
 from superb.atomic import write_bytes
 from superb.errors import DataError
 
-__all__ = ["checked_float32", "load_checkpoint", "load_kind", "save_checkpoint"]
+__all__ = ["checked_float32", "load_checkpoint", "load_kind", "restore_arrays", "save_checkpoint"]
 
 FORMAT = "superb-checkpoint-v1"
 
@@ -90,3 +90,23 @@ def checked_float32(value: Any, shape: tuple[int, ...]) -> Any:
     if array.shape != tuple(shape) or array.dtype != np.float32:
         raise ValueError(f"expected float32 {tuple(shape)}, found {array.dtype} {array.shape}")
     return jnp.asarray(array)
+
+
+def restore_arrays(
+    state: dict[str, Any], shapes: dict[str, Any], path: str | os.PathLike[str]
+) -> dict[str, Any]:
+    """The entries of ``state`` named in ``shapes`` (a tree whose leaves are shape tuples), as
+    float32 JAX arrays; :class:`DataError` when names, shapes or dtypes do not match."""
+    import jax
+
+    arrays = {key: state.get(key) for key in shapes}
+    if jax.tree.structure(shapes, is_leaf=lambda x: isinstance(x, tuple)) != jax.tree.structure(
+        arrays
+    ):
+        raise DataError("state", "parameter names do not match the config", str(path))
+    try:
+        return jax.tree.map(checked_float32, arrays, shapes)
+    except ValueError as error:
+        raise DataError(
+            "state", f"parameters do not match the config: {error}", str(path)
+        ) from None

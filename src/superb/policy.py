@@ -47,7 +47,7 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.checkpoint import checked_float32, load_kind, save_checkpoint
+from superb.checkpoint import load_kind, restore_arrays, save_checkpoint
 from superb.errors import DataError, SuperbError
 
 __all__ = [
@@ -578,15 +578,6 @@ def load_policy(path: str | os.PathLike[str]) -> PolicyModel:
         "ret_mean": (),
         "ret_std": (),
     }
-    arrays = {key: state.get(key) for key in shapes}
-    is_shape = lambda x: isinstance(x, tuple)  # noqa: E731 - shapes are the leaves here
-    if jax.tree.structure(shapes, is_leaf=is_shape) != jax.tree.structure(arrays):
-        raise DataError("state", "parameter names do not match the config", str(path))
-    try:
-        restored = jax.tree.map(checked_float32, arrays, shapes)
-    except ValueError as error:
-        raise DataError(
-            "state", f"parameters do not match the config: {error}", str(path)
-        ) from None
+    restored = restore_arrays(state, shapes, path)
     history = np.asarray(state.get("loss_history", np.zeros(0)), dtype=np.float32)
     return PolicyModel(loss_history=jnp.asarray(history), config=config, **restored)

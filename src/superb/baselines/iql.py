@@ -85,7 +85,7 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.checkpoint import checked_float32, load_kind, save_checkpoint
+from superb.checkpoint import load_kind, restore_arrays, save_checkpoint
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
 
@@ -759,16 +759,7 @@ def load_iql(path: str | os.PathLike[str]) -> IQLModel:
         "obs_mean": (obs_dim,),
         "obs_std": (obs_dim,),
     }
-    arrays = {key: state.get(key) for key in shapes}
-    is_shape = lambda x: isinstance(x, tuple)  # noqa: E731 - shapes are the leaves here
-    if jax.tree.structure(shapes, is_leaf=is_shape) != jax.tree.structure(arrays):
-        raise DataError("state", "parameter names do not match the config", str(path))
-    try:
-        restored = jax.tree.map(checked_float32, arrays, shapes)
-    except ValueError as error:
-        raise DataError(
-            "state", f"parameters do not match the config: {error}", str(path)
-        ) from None
+    restored = restore_arrays(state, shapes, path)
     raw_history = state.get("history")
     if not isinstance(raw_history, dict) or set(raw_history) != {*HISTORY_KEYS, "step"}:
         raise DataError("history", "missing or with unexpected keys", str(path))
