@@ -200,13 +200,20 @@ def summarize(setting: str, seed: int, run_dir: Path, wall: float, args: list[st
     return row
 
 
+# The quick preset as it was when this screen ran; settings are changes relative to it, so the
+# screen means the same after the preset took the winning values.
+SCREEN_BASE = [
+    "--set", "augment.top_k=5", "--set", "targets.top_k=5", "--set", "targets.delta=0",
+]  # fmt: skip
+
+
 def run_one(setting: str, seed: int, out: Path, episodes: int, methods: str) -> dict:
     args = SETTINGS[setting]
     runs_dir = out / "runs" / f"{setting}-s{seed}"
     runs_dir.mkdir(parents=True, exist_ok=True)
     cmd = [
         superb_exe(), "run", "--quiet", "--methods", methods, "--episodes", str(episodes),
-        "--data-seed", str(seed), "--runs-dir", str(runs_dir), *args,
+        "--data-seed", str(seed), "--runs-dir", str(runs_dir), *SCREEN_BASE, *args,
     ]  # fmt: skip
     env = dict(os.environ)
     env.setdefault("SUPERB_DATA", str(out / "data"))
