@@ -32,11 +32,10 @@ def augment_dataset(
     and the config used as metadata. Labels are in the transformed-reward scale the config
     names (e.g. ``r - 1``), discounted by its gamma.
     """
-    from superb.augment import run_superb, stage_seed
     from superb.config import apply_overrides, config_to_dict, get_preset
     from superb.data import registry
     from superb.data.io import write_dataset
-    from superb.experiment import resolve_labels
+    from superb.experiment import configured_superb, resolve_labels
 
     if iterations < 1:
         raise SuperbError(f"--iterations must be >= 1, got {iterations}")
@@ -45,17 +44,8 @@ def augment_dataset(
     config = apply_overrides(get_preset(preset), overrides or [])
     data, spec = registry.load(source, size=size, seed=data_seed, progress=progress)
     setup = resolve_labels(config, spec, data)
-    result = run_superb(
-        data,
-        setup,
-        config.qrn,
-        iterations=iterations,
-        aggregate=config.augment.aggregate,
-        top_k=config.augment.top_k,
-        clip_targets=config.labels.clip_targets,
-        seed=stage_seed(seed, 10),
-        train_final_model=False,
-        progress=progress,
+    result = configured_superb(
+        data, setup, config, iterations, seed, train_final_model=False, progress=progress
     )
     minari = Path(target).suffix.lower() not in (".hdf5", ".h5", ".npz")
     prefix = "infos/" if minari else ""

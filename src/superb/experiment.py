@@ -163,6 +163,29 @@ def _seed_dir(ctx: Context, seed: int) -> Path:
     return path
 
 
+def configured_superb(
+    data: Any,
+    setup: Any,
+    config: SuperbConfig,
+    iterations: int,
+    seed: int,
+    **options: Any,
+) -> Any:
+    """:func:`superb.augment.run_superb` with a config's QRN and proposal settings, seeded from
+    the run's seed the same way in ``superb run`` and ``superb augment``."""
+    return run_superb(
+        data,
+        setup,
+        config.qrn,
+        iterations=iterations,
+        aggregate=config.augment.aggregate,
+        top_k=config.augment.top_k,
+        clip_targets=config.labels.clip_targets,
+        seed=stage_seed(seed, 10),
+        **options,
+    )
+
+
 def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
     """Labels and QRNs for iterations 0..N (reusing saved QRNs on resume)."""
     from superb.qrn import load_qrn, save_qrn
@@ -177,15 +200,12 @@ def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
     def save_model(n: int, model: Any) -> None:
         save_qrn(folder / f"qrn-{n}.msgpack", model, {"iteration": n, "seed": seed})
 
-    result = run_superb(
+    result = configured_superb(
         ctx.data,
         ctx.setup,
-        cfg.qrn,
-        iterations=iterations,
-        aggregate=cfg.augment.aggregate,
-        top_k=cfg.augment.top_k,
-        clip_targets=cfg.labels.clip_targets,
-        seed=stage_seed(seed, 10),
+        cfg,
+        iterations,
+        seed,
         progress=ctx.progress,
         load_model=load_model,
         save_model=save_model,
