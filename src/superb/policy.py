@@ -48,6 +48,7 @@ from flax import struct
 from tqdm.auto import tqdm
 
 from superb.checkpoint import load_kind, restore_arrays, save_checkpoint
+from superb.checks import is_int, is_real
 from superb.errors import DataError, SuperbError
 
 __all__ = [
@@ -97,24 +98,24 @@ class PolicyConfig:
         if isinstance(hidden, list):  # configs read from JSON/YAML hold lists
             hidden = tuple(hidden)
             object.__setattr__(self, "hidden", hidden)
-        if not isinstance(hidden, tuple) or not all(_is_int(h) and h > 0 for h in hidden):
+        if not isinstance(hidden, tuple) or not all(is_int(h) and h > 0 for h in hidden):
             raise SuperbError(f"policy hidden must be a tuple of positive ints, got {hidden!r}")
         _check_positive("learning_rate", self.learning_rate)
-        if not _is_real(self.weight_decay) or not self.weight_decay >= 0:
+        if not is_real(self.weight_decay) or not self.weight_decay >= 0:
             raise SuperbError(f"policy weight_decay must be >= 0, got {self.weight_decay!r}")
         for name in ("batch_size", "epochs"):
             value = getattr(self, name)
-            if not _is_int(value) or value < 1:
+            if not is_int(value) or value < 1:
                 raise SuperbError(f"policy {name} must be a positive int, got {value!r}")
         if self.loss not in LOSSES:
             raise SuperbError(f"policy loss must be one of {LOSSES}, got {self.loss!r}")
         if not isinstance(self.conditioned, bool):
             raise SuperbError(f"policy conditioned must be a bool, got {self.conditioned!r}")
         fraction = self.filter_top_fraction
-        if fraction is not None and not (_is_real(fraction) and 0 < fraction <= 1):
+        if fraction is not None and not (is_real(fraction) and 0 < fraction <= 1):
             raise SuperbError(f"policy filter_top_fraction must be in (0, 1], got {fraction!r}")
         low, high = self.log_std_min, self.log_std_max
-        if not (_is_real(low) and _is_real(high) and math.isfinite(low + high) and low < high):
+        if not (is_real(low) and is_real(high) and math.isfinite(low + high) and low < high):
             raise SuperbError(
                 f"policy log_std_min < log_std_max must be finite, got {low!r}, {high!r}"
             )
@@ -128,16 +129,8 @@ class PolicyConfig:
         return data
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
-
 def _check_positive(name: str, value: Any) -> None:
-    if not _is_real(value) or not (math.isfinite(value) and value > 0):
+    if not is_real(value) or not (math.isfinite(value) and value > 0):
         raise SuperbError(f"policy {name} must be a positive finite number, got {value!r}")
 
 
@@ -304,7 +297,7 @@ def top_fraction_mask(
         raise SuperbError(
             f"episode_ids must lie in [0, {returns.shape[0]}), found {ids.min()}..{ids.max()}"
         )
-    if not (_is_real(fraction) and 0 < fraction <= 1):
+    if not (is_real(fraction) and 0 < fraction <= 1):
         raise SuperbError(f"fraction must be in (0, 1], got {fraction!r}")
     ids = ids.astype(np.int64, copy=False)
     present = np.flatnonzero(np.bincount(ids, minlength=returns.shape[0]) > 0)
@@ -361,7 +354,7 @@ def train_policy(
     """
     if not isinstance(config, PolicyConfig):
         raise SuperbError(f"config must be a PolicyConfig, got {type(config).__name__}")
-    if not _is_int(seed):
+    if not is_int(seed):
         raise SuperbError(f"seed must be an int, got {seed!r}")
     obs = _as_float_array("observations", observations, 2)
     acts = _as_float_array("actions", actions, 2)

@@ -44,6 +44,7 @@ import optax
 from flax import struct
 
 from superb.checkpoint import checked_float32, load_kind, save_checkpoint
+from superb.checks import is_finite_real, is_int
 from superb.errors import DataError, SuperbError
 
 __all__ = [
@@ -96,27 +97,27 @@ class QRNConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(self.hidden))
         for name in ("members", "num_quantiles", "batch_size", "predict_batch_size"):
-            _require(_is_int(getattr(self, name)) and getattr(self, name) >= 1, name, ">= 1")
-        _require(_is_int(self.epochs) and self.epochs >= 0, "epochs", ">= 0")
+            _require(is_int(getattr(self, name)) and getattr(self, name) >= 1, name, ">= 1")
+        _require(is_int(self.epochs) and self.epochs >= 0, "epochs", ">= 0")
         _require(
-            all(_is_int(h) and h >= 1 for h in self.hidden),
+            all(is_int(h) and h >= 1 for h in self.hidden),
             "hidden",
             "a tuple of positive ints",
         )
-        _require(_finite(self.kappa) and self.kappa > 0, "kappa", "a finite number > 0")
+        _require(is_finite_real(self.kappa) and self.kappa > 0, "kappa", "a finite number > 0")
         _require(
-            _finite(self.learning_rate) and self.learning_rate > 0,
+            is_finite_real(self.learning_rate) and self.learning_rate > 0,
             "learning_rate",
             "a finite number > 0",
         )
         _require(
-            _finite(self.weight_decay) and self.weight_decay >= 0,
+            is_finite_real(self.weight_decay) and self.weight_decay >= 0,
             "weight_decay",
             "a finite number >= 0",
         )
         for name in ("clip_low", "clip_high"):
             value = getattr(self, name)
-            _require(value is None or _finite(value), name, "None or a finite number")
+            _require(value is None or is_finite_real(value), name, "None or a finite number")
         if self.clip_low is not None and self.clip_high is not None:
             _require(self.clip_low <= self.clip_high, "clip_low", "<= clip_high")
 
@@ -133,15 +134,6 @@ class QRNConfig:
         if unknown:
             raise SuperbError(f"unknown QRNConfig fields: {', '.join(unknown)}")
         return cls(**{**fields, "hidden": tuple(fields.get("hidden", cls.hidden))})
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _finite(value: Any) -> bool:
-    numeric = isinstance(value, (int, float, np.integer, np.floating))
-    return numeric and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _require(ok: bool, name: str, what: str) -> None:
@@ -317,7 +309,7 @@ def train_qrn(
         raise SuperbError("cannot train a QRN on an empty dataset")
     if not (np.isfinite(obs).all() and np.isfinite(y).all()):
         raise SuperbError("observations and labels must be finite (no NaN or inf)")
-    if not _is_int(seed):
+    if not is_int(seed):
         raise SuperbError(f"seed must be an int, got {seed!r}")
 
     y = _clip_targets(y, config)
@@ -445,7 +437,7 @@ def predict_quantiles(model: QRNModel, observations: np.ndarray) -> np.ndarray:
 def _check_aggregation(aggregate: str, top_k: Any, num_quantiles: int) -> None:
     if aggregate not in AGGREGATES:
         raise SuperbError(f"unknown aggregate '{aggregate}' (choose from {AGGREGATES})")
-    if not (_is_int(top_k) and 1 <= top_k <= num_quantiles):
+    if not (is_int(top_k) and 1 <= top_k <= num_quantiles):
         raise SuperbError(f"top_k must be an int in [1, {num_quantiles}], got {top_k!r}")
 
 

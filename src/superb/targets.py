@@ -12,10 +12,9 @@ reward ``r_t`` condition on what is left of it, ``g_{t+1} = (g_t - r_t) / gamma`
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from superb.checks import is_finite_real
 from superb.errors import SuperbError
 from superb.qrn import QRNModel, propose_labels
 
@@ -34,14 +33,14 @@ def dynamic_targets(
 
     ``delta`` raises the target just above what V(G|s) predicts (tuned per environment).
     """
-    if not _is_finite_number(delta):
+    if not is_finite_real(delta):
         raise SuperbError(f"delta must be a finite number, got {delta!r}")
     return propose_labels(model, observations, aggregate=aggregate, top_k=top_k) + float(delta)
 
 
 def initial_static_targets(value: float, n: int) -> np.ndarray:
     """``n`` episodes' starting targets, all ``value`` (float64)."""
-    if not _is_finite_number(value):
+    if not is_finite_real(value):
         raise SuperbError(f"target value must be a finite number, got {value!r}")
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 0:
         raise SuperbError(f"number of episodes must be an int >= 0, got {n!r}")
@@ -54,18 +53,10 @@ def static_target_update(targets: np.ndarray, rewards: np.ndarray, gamma: float)
     After ``T`` steps from ``g_0`` this is ``(g_0 - sum_{t<T} gamma^t r_t) / gamma^T``.
     With ``gamma = 1`` it is the undiscounted decrement ``g - r``.
     """
-    if not (_is_finite_number(gamma) and 0.0 < gamma <= 1.0):
+    if not (is_finite_real(gamma) and 0.0 < gamma <= 1.0):
         raise SuperbError(f"gamma must be in (0, 1], got {gamma!r}")
     g = np.asarray(targets, dtype=np.float64)
     r = np.asarray(rewards, dtype=np.float64)
     if g.shape != r.shape:
         raise SuperbError(f"targets {g.shape} and rewards {r.shape} must have the same shape")
     return (g - r) / float(gamma)
-
-
-def _is_finite_number(value: object) -> bool:
-    return (
-        isinstance(value, (int, float, np.integer, np.floating))
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-    )

@@ -86,6 +86,7 @@ from flax import struct
 from tqdm.auto import tqdm
 
 from superb.checkpoint import load_kind, restore_arrays, save_checkpoint
+from superb.checks import is_int, is_real
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
 
@@ -150,12 +151,12 @@ class IQLConfig:
         if isinstance(hidden, list):  # configs read from JSON/YAML hold lists
             hidden = tuple(hidden)
             object.__setattr__(self, "hidden", hidden)
-        if not isinstance(hidden, tuple) or not all(_is_int(h) and h > 0 for h in hidden):
+        if not isinstance(hidden, tuple) or not all(is_int(h) and h > 0 for h in hidden):
             raise SuperbError(f"iql hidden must be a tuple of positive ints, got {hidden!r}")
         _check_real("learning_rate", self.learning_rate, 0.0, math.inf, low_open=True)
         for name in ("batch_size", "steps", "chunk_steps"):
             value = getattr(self, name)
-            if not _is_int(value) or value < 1:
+            if not is_int(value) or value < 1:
                 raise SuperbError(f"iql {name} must be a positive int, got {value!r}")
         _check_real("discount", self.discount, 0.0, 1.0, high_open=True)
         _check_real("expectile", self.expectile, 0.0, 1.0, low_open=True, high_open=True)
@@ -166,7 +167,7 @@ class IQLConfig:
             if not isinstance(getattr(self, name), bool):
                 raise SuperbError(f"iql {name} must be a bool, got {getattr(self, name)!r}")
         low, high = self.log_std_min, self.log_std_max
-        if not (_is_real(low) and _is_real(high) and math.isfinite(low + high) and low < high):
+        if not (is_real(low) and is_real(high) and math.isfinite(low + high) and low < high):
             raise SuperbError(
                 f"iql log_std_min < log_std_max must be finite, got {low!r}, {high!r}"
             )
@@ -198,14 +199,6 @@ def iql_preset(name: str) -> IQLConfig:
     raise SuperbError(f"unknown iql preset {name!r} (choose from {PRESETS})")
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
-
 def _check_real(
     name: str,
     value: Any,
@@ -216,7 +209,7 @@ def _check_real(
     high_open: bool = False,
 ) -> None:
     """``value`` must be a finite real in the interval (open/closed as flagged)."""
-    ok = _is_real(value) and math.isfinite(value)
+    ok = is_real(value) and math.isfinite(value)
     if ok:
         ok = (value > low if low_open else value >= low) and (
             value < high if high_open else value <= high
@@ -537,7 +530,7 @@ def train_iql(
     """
     if not isinstance(config, IQLConfig):
         raise SuperbError(f"config must be an IQLConfig, got {type(config).__name__}")
-    if not _is_int(seed):
+    if not is_int(seed):
         raise SuperbError(f"seed must be an int, got {seed!r}")
     obs = _as_float_array("observations", observations, 2)
     next_obs = _as_float_array("next_observations", next_observations, 2)
