@@ -194,3 +194,28 @@ def test_augment_labels_equal_the_pipeline(
     np.testing.assert_array_equal(augmented.observations, data.observations)
     meta = json.loads(augmented.metadata["superb"])
     assert meta["iterations"] == 2 and meta["config"]["qrn"]["epochs"] == 1
+
+
+def test_iql_column_uses_the_label_discount(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The quick preset's IQL follows the run's label discount (the registry's 0.997 for the
+    point mazes, DESIGN.md section 4), is evaluated like the RvS columns and gets its own
+    column in the table."""
+    from superb.baselines import load_iql
+
+    runs = tmp_path / "runs"
+    args = run_args(runs)
+    args[args.index("bc,pbc,rvs,superb")] = "iql,rvs"
+    tiny_iql = ["--set", "iql.steps=20", "--set", "iql.chunk_steps=10", "--set", "iql.hidden=[8]"]
+    out = invoke([*args, *tiny_iql], capsys)
+    run_dir = only_run(runs)
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["columns"] == ["rvs", "iql"]
+    assert results["gamma"] == 0.997
+    model = load_iql(run_dir / "seed-0" / "policy-iql.msgpack")
+    assert model.config.discount == results["gamma"] and model.config.steps == 20
+    (record,) = results["records"]["iql"]
+    assert record["last"]["episodes"] == 2 and 0.0 <= record["last"]["success"] <= 1.0
+    header = next(line for line in out.splitlines() if line.startswith("| task"))
+    assert "IQL" in header and "RvS" in header

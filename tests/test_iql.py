@@ -27,7 +27,12 @@ from superb.baselines import (
     train_iql_on,
     value,
 )
-from superb.baselines.iql import HISTORY_KEYS, expectile_loss, read_iql_metadata
+from superb.baselines.iql import (
+    HISTORY_KEYS,
+    expectile_loss,
+    read_iql_metadata,
+    with_run_discount,
+)
 from superb.checkpoint import save_checkpoint
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
@@ -362,8 +367,21 @@ def test_presets() -> None:
     assert (locomotion.expectile, locomotion.temperature) == (0.7, 3.0)
     quick = iql_preset("quick")
     assert quick.hidden == (256, 256) and quick.steps < paper.steps
+    assert quick.discount is None  # the run's label discount
     with pytest.raises(SuperbError):
         iql_preset("fast")
+
+
+def test_run_discount_resolution() -> None:
+    follow = IQLConfig(discount=None)
+    assert with_run_discount(follow, 0.997).discount == 0.997
+    assert with_run_discount(follow, 1.0).discount == 0.99  # undiscounted labels: not valid
+    assert with_run_discount(IQLConfig(discount=0.95), 0.997).discount == 0.95  # explicit wins
+    obs, actions, rewards, next_obs, masks = _tiny_data()
+    with pytest.raises(SuperbError, match="discount is None"):
+        train_iql(
+            obs, actions, rewards, next_obs, masks, dataclasses.replace(TINY, discount=None), 0
+        )
 
 
 def test_invalid_training_inputs_raise() -> None:

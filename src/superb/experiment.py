@@ -375,7 +375,7 @@ def _column_record(
 
 def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
     from superb.baselines.iql import act as iql_act
-    from superb.baselines.iql import save_iql, train_iql_on
+    from superb.baselines.iql import save_iql, train_iql_on, with_run_discount
     from superb.evaluate import TargetRule
 
     folder = _seed_dir(ctx, seed)
@@ -383,7 +383,8 @@ def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
     if done.exists():
         return json.loads(done.read_text())
     start = time.perf_counter()
-    config = ctx.config.iql  # IQL's own discount (0.99), on the dataset's transformed rewards
+    # on the dataset's transformed rewards; discount None = the labels' (quick preset)
+    config = with_run_discount(ctx.config.iql, ctx.setup.gamma)
     model = train_iql_on(
         ctx.data, config, stage_seed(seed, 40), rewards=ctx.setup.rewards, progress=ctx.progress
     )

@@ -64,8 +64,9 @@ Choices, with the original's settings unless stated:
   give bit-identical parameters.
 
 Presets (:func:`iql_preset`): ``"paper"`` is the AntMaze configuration (τ = 0.9, β = 10,
-1M updates); ``"paper-locomotion"`` the D4RL-gym one (τ = 0.7, β = 3); ``"quick"`` keeps the
-paper's networks and batch but runs 30k updates (see its docstring for the measured time).
+1M updates, discount 0.99); ``"paper-locomotion"`` the D4RL-gym one (τ = 0.7, β = 3);
+``"quick"`` keeps the paper's networks and batch but runs 200k updates with the discount of the
+run's labels (its docstring gives the measurements that chose both).
 """
 
 from __future__ import annotations
@@ -104,6 +105,7 @@ __all__ = [
     "train_iql",
     "train_iql_on",
     "value",
+    "with_run_discount",
 ]
 
 CHECKPOINT_KIND = "superb-iql-v1"
@@ -135,7 +137,8 @@ class IQLConfig:
     actor_cosine_decay: bool = True  # cosine decay of the actor's rate to 0 over `steps`
     batch_size: int = 256
     steps: int = 1_000_000  # gradient updates in total
-    discount: float = 0.99
+    # None: the discount of the run's labels (resolved by superb run, see with_run_discount)
+    discount: float | None = 0.99
     expectile: float = 0.9  # τ: 0.9 for AntMaze, 0.7 for locomotion
     temperature: float = 10.0  # β: 10 for AntMaze, 3 for locomotion
     max_weight: float = 100.0  # clip of exp(β A)
@@ -158,7 +161,8 @@ class IQLConfig:
             value = getattr(self, name)
             if not is_int(value) or value < 1:
                 raise SuperbError(f"iql {name} must be a positive int, got {value!r}")
-        _check_real("discount", self.discount, 0.0, 1.0, high_open=True)
+        if self.discount is not None:
+            _check_real("discount", self.discount, 0.0, 1.0, high_open=True)
         _check_real("expectile", self.expectile, 0.0, 1.0, low_open=True, high_open=True)
         _check_real("temperature", self.temperature, 0.0, math.inf)
         _check_real("max_weight", self.max_weight, 0.0, math.inf, low_open=True)
@@ -184,19 +188,34 @@ def iql_preset(name: str) -> IQLConfig:
 
     - ``"paper"``: the paper's AntMaze settings (τ 0.9, β 10, 2 x 256, batch 256, 1M updates).
     - ``"paper-locomotion"``: its D4RL-gym settings (τ 0.7, β 3), otherwise as ``paper``.
-    - ``"quick"``: ``paper`` with 30_000 updates (chunks of 5000), for CPU runs. Measured on the
-      2-core development machine while other jobs shared the cores (load average ~5): 289 s
-      for obs 29 / action 8 (AntMaze-shaped data), compilation included; the benchmark
-      (``benchmarks/iql_throughput.py``) gives 120-200 updates/s there (2.5-4 min of updates at
-      those rates). The actor's cosine decay spans the 30k updates.
+    - ``"quick"``: ``paper`` with 200_000 updates (chunks of 5000) and ``discount=None``, i.e.
+      the discount of the run's labels (0.997 for the point mazes), for CPU runs. Measured on
+      ``pointmaze-medium-stitch-singletask`` (200k transitions, data seed 0) on the 2-core
+      machine: 200k updates take ~13-15 min (250 updates/s) and reach the goal in 10/10
+      episodes with discount 0.997 (V at the start -180; a 255-step path is worth -178),
+      0/10 with 0.99 (200k updates) and 0/10 with 30k updates at either discount. With 0.99 a
+      start ~250 steps from the goal has value slope ``gamma^250 = 0.08`` per step, below the
+      critic's noise (its squared error ~0.16), so the advantages cannot tell directions
+      apart; with 0.997 the slope is 0.47. The actor's cosine decay spans the 200k updates.
     """
     if name == "paper":
         return IQLConfig()
     if name == "paper-locomotion":
         return IQLConfig(expectile=0.7, temperature=3.0)
     if name == "quick":
-        return IQLConfig(steps=30_000, chunk_steps=5000)
+        return IQLConfig(steps=200_000, chunk_steps=5000, discount=None)
     raise SuperbError(f"unknown iql preset {name!r} (choose from {PRESETS})")
+
+
+def with_run_discount(config: IQLConfig, label_gamma: float) -> IQLConfig:
+    """``config`` with ``discount=None`` resolved to the run's label discount.
+
+    A label discount of 1 (undiscounted Gym labels) is not a valid IQL discount; 0.99, the
+    paper's, is used then.
+    """
+    if config.discount is not None:
+        return config
+    return dataclasses.replace(config, discount=label_gamma if label_gamma < 1.0 else 0.99)
 
 
 def _check_real(
@@ -532,6 +551,11 @@ def train_iql(
         raise SuperbError(f"config must be an IQLConfig, got {type(config).__name__}")
     if not is_int(seed):
         raise SuperbError(f"seed must be an int, got {seed!r}")
+    if config.discount is None:
+        raise SuperbError(
+            "iql discount is None (the run's label discount): resolve it first with "
+            "with_run_discount(config, gamma), or set iql.discount"
+        )
     obs = _as_float_array("observations", observations, 2)
     next_obs = _as_float_array("next_observations", next_observations, 2)
     acts = _as_float_array("actions", actions, 2)
