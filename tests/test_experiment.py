@@ -124,6 +124,13 @@ def test_run_writes_everything_and_report_regenerates(
     report = invoke(["report", str(run_dir), "--out", str(tmp_path / "plots")], capsys)
     assert report.startswith(table)
     assert (tmp_path / "plots" / "iterations.png").read_bytes()[:4] == b"\x89PNG"
+    (calibration,) = (run_dir / "plots").glob("calibration-*.png")
+    assert calibration.read_bytes()[:4] == b"\x89PNG"
+    with np.load(run_dir / "seed-0" / "labels.npz") as labels:
+        assert labels["true_values"].shape == labels["labels_0"].shape
+        # the truth is an upper bound on every feasible return: Monte-Carlo labels of an
+        # exploring behaviour policy sit at or below it (up to the max-speed approximation)
+        assert np.mean(labels["labels_0"] <= labels["true_values"] + 1e-6) > 0.99
 
 
 def test_resume_after_kill_matches_uninterrupted(

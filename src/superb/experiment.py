@@ -12,7 +12,8 @@ Run directory (every file written atomically)::
     metrics.jsonl      one record per evaluation (and .csv with the same rows)
     tensorboard/       the same scalars as TensorBoard events (when tensorboardX is installed)
     seed-S/qrn-N.msgpack, seed-S/policy-COLUMN.msgpack   checkpoints
-    seed-S/labels.npz  the label of every step after every iteration, and the observations
+    seed-S/labels.npz  the label of every step after every iteration, the observations and,
+                       for the single-task mazes, every state's true value
     seed-S/COLUMN.json the column's evaluations (a finished stage; resume skips it)
     results.json, results.md
 
@@ -213,6 +214,8 @@ def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
     _add_diagnostics(ctx, result)
     arrays = {f"labels_{n}": labels for n, labels in enumerate(result.labels)}
     arrays["observations"] = np.asarray(ctx.data.observations)
+    if ctx.truth is not None:
+        arrays["true_values"] = ctx.truth[0]  # for the calibration plot
     with atomic_path(folder / "labels.npz") as tmp, tmp.open("wb") as handle:
         np.savez_compressed(handle, **arrays)
     for n, stats in enumerate(result.statistics):

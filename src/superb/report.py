@@ -183,7 +183,7 @@ def plot_label_maps(run_dir: Path, path: Path, seed: int, bins: int = 48) -> Pat
         return None
     with np.load(labels_path, allow_pickle=False) as archive:
         obs = archive["observations"]
-        labels = [archive[f"labels_{n}"] for n in range(len(archive.files) - 1)]
+        labels = [archive[f"labels_{n}"] for n in range(_label_count(archive.files))]
     if obs.ndim != 2 or obs.shape[1] < 2:
         return None
     xy = obs[:, :2].astype(np.float64)
@@ -209,6 +209,54 @@ def plot_label_maps(run_dir: Path, path: Path, seed: int, bins: int = 48) -> Pat
         ax.set_yticks([])
     fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="largest return label")
     fig.suptitle("Largest return label per patch of the maze (Figure 3b)", fontsize=10)
+    return _save(fig, path)
+
+
+def _label_count(names: list[str]) -> int:
+    return sum(name.startswith("labels_") for name in names)
+
+
+def plot_calibration(run_dir: Path, path: Path, seed: int, max_points: int = 20_000) -> Path | None:
+    """Labels against the true optimal values of their states, one panel per iteration, with
+    the line label = truth: points above it are overestimated (the failure mode that grows
+    with iterations), points below it have not yet been reached by the augmentation. Needs
+    the ``true_values`` that ``superb run`` stores for the single-task mazes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels_path = run_dir / f"seed-{seed}" / "labels.npz"
+    if not labels_path.exists():
+        return None
+    with np.load(labels_path, allow_pickle=False) as archive:
+        if "true_values" not in archive.files:
+            return None
+        truth = archive["true_values"].astype(np.float64)
+        labels = [archive[f"labels_{n}"] for n in range(_label_count(archive.files))]
+    pick = np.random.default_rng(0).permutation(truth.size)[:max_points]
+    low = min(float(truth.min()), *(float(lab.min()) for lab in labels))
+    high = max(float(truth.max()), *(float(lab.max()) for lab in labels))
+    fig, axes = plt.subplots(
+        1, len(labels), figsize=(3.2 * len(labels), 3.4), squeeze=False, sharey=True
+    )
+    for n, (ax, lab) in enumerate(zip(axes[0], labels, strict=True)):
+        error = lab - truth
+        ax.scatter(truth[pick], lab[pick], s=1, alpha=0.15, color="tab:blue", rasterized=True)
+        ax.plot([low, high], [low, high], color="black", lw=0.8)
+        ax.set_xlim(low, high)
+        ax.set_ylim(low, high)
+        title = "Monte-Carlo labels" if n == 0 else f"after iteration {n}"
+        ax.set_title(
+            f"{title}\nmean error {error.mean():.0f}, over {np.mean(error > 1e-6):.1%}",
+            fontsize=8,
+        )
+        ax.set_xlabel("true optimal value", fontsize=8)
+    axes[0][0].set_ylabel("return label")
+    fig.suptitle(
+        "Labels against the maze's true values (above the line: overestimated)", fontsize=9
+    )
+    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -254,4 +302,7 @@ def plot_all(run_dirs: list[Path], out_dir: Path) -> list[Path]:
         seed = result["seeds"][0]
         if (p := plot_label_maps(Path(run_dir), out_dir / f"labels-{name}.png", seed)) is not None:
             written.append(p)
+        calibration = plot_calibration(Path(run_dir), out_dir / f"calibration-{name}.png", seed)
+        if calibration is not None:
+            written.append(calibration)
     return written
