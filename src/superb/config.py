@@ -2,7 +2,8 @@
 
 A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and relabelling),
 ``qrn`` (:class:`superb.qrn.QRNConfig`), ``augment`` (the SUPERB loop), ``policy``
-(:class:`superb.policy.PolicyConfig`) and ``targets`` (evaluation targets). Presets:
+(:class:`superb.policy.PolicyConfig`), ``targets`` (evaluation targets) and ``iql``
+(:class:`superb.baselines.IQLConfig`, the value-based baseline column). Presets:
 
 ``paper-antmaze``
     Appendix B with the AntMaze values: r - 1 rewards, gamma 0.997, the paper's end-of-episode
@@ -15,7 +16,8 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     Sized for a 2-core CPU (DESIGN.md section 9): QRN 3 x (3 x 256) for 4 epochs, policy
     2 x 256 for 10 epochs, the ``bootstrap`` end-of-episode rule, the dataset's own reward
     transform and discount (0.997 for the point mazes); proposals average the top 2 of 20
-    quantiles, targets are the top quantile + 20 (measured in experiments/README.md).
+    quantiles, targets are the top quantile + 20 (measured in experiments/README.md). The IQL
+    column runs 200k updates at the labels' discount (:func:`superb.baselines.iql_preset`).
 
 Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
 """
