@@ -37,6 +37,9 @@ from screen_demo import newest_run, superb_exe
 
 SETTINGS: dict[str, list[str]] = {
     "default": [],
+    # the default again, recorded from a run with --methods bc,pbc,iql,rvs,superb, 3
+    # training seeds and 20 episodes (the issue-6 table), so BC, %BC and IQL join the table
+    "default-baselines": [],
     # pessimistic proposals: the ensemble's minimum instead of its mean
     "min": ["--set", "augment.aggregate=min"],
     "min-iter4": ["--set", "augment.aggregate=min", "--iterations", "1,2,3,4"],
@@ -61,7 +64,8 @@ SETTINGS: dict[str, list[str]] = {
     "500k": ["--data-size", "500000"],
     "1m": ["--data-size", "1000000"],
     # more stitches (large maze)
-    "iter5": ["--iterations", "1,2,3,4,5"],
+    "iter5": ["--iterations", "1,2,3,4,5"],  # large: the registry's 1M transitions
+    "200k-iter5": ["--data-size", "200000", "--iterations", "1,2,3,4,5"],
     "1m-iter5": ["--data-size", "1000000", "--iterations", "1,2,3,4,5"],
 }
 DATASETS = {
@@ -183,7 +187,7 @@ def table_lines(rows: list[dict[str, Any]]) -> list[str]:
     """The study table: one line per (setting, dataset) over all its jobs."""
     columns = sorted({c for r in rows for c in r["columns"]}, key=column_sort_key)
     head = [
-        "setting", "dataset", "runs (data x train seeds)",
+        "setting", "dataset", "runs (data x train seeds), episodes each",
         *[NAMES.get(c, f"SB({c[2:]})") for c in columns],
         "best SB > RvS (data seeds, train seed 0)", "best SB final dist",
         "label error vs truth (last iter)", "over-estimated fraction", "wall s / job",
@@ -193,14 +197,18 @@ def table_lines(rows: list[dict[str, Any]]) -> list[str]:
         group = sorted(group, key=lambda r: r["data_seed"])
         cells = [setting, dataset]
         n_train = len(group[0]["train_seeds"])
-        cells.append(f"{len(group)} x {n_train}")
+        cells.append(f"{len(group)} x {n_train}, {group[0]['episodes']} episodes")
         per_column: dict[str, list[float]] = {}
         for column in columns:
             values = [s["success"] for r in group for s in r["columns"].get(column, [])]
             per_column[column] = values
             cells.append(mean_std(values) if values else "")
         sb = [c for c in columns if c.startswith("sb") and per_column[c]]
-        best = max(sb, key=lambda c: np.mean(per_column[c])) if sb else None
+        # the best SB(n): highest mean success, then the smallest mean final distance
+        mean_dist = {
+            c: np.mean([s["dist"] for r in group for s in r["columns"].get(c, [])]) for c in sb
+        }
+        best = max(sb, key=lambda c: (np.mean(per_column[c]), -mean_dist[c])) if sb else None
         if best is not None and "rvs" in columns:
             wins = sum(
                 r["columns"][best][0]["success"] > r["columns"]["rvs"][0]["success"]
