@@ -40,6 +40,7 @@ SETTINGS: dict[str, list[str]] = {
     # the default again, recorded from a run with --methods bc,pbc,iql,rvs,superb, 3
     # training seeds and 20 episodes (the issue-6 table), so BC, %BC and IQL join the table
     "default-baselines": [],
+    "default-3train": [],  # the default with --train-seeds 3 (network-seed variance)
     # pessimistic proposals: the ensemble's minimum instead of its mean
     "min": ["--set", "augment.aggregate=min"],
     "min-iter4": ["--set", "augment.aggregate=min", "--iterations", "1,2,3,4"],
