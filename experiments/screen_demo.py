@@ -207,17 +207,15 @@ SCREEN_BASE = [
 ]  # fmt: skip
 
 
-def run_one(setting: str, seed: int, out: Path, episodes: int, methods: str) -> dict:
-    args = SETTINGS[setting]
-    runs_dir = out / "runs" / f"{setting}-s{seed}"
+def run_superb(run_args: list[str], runs_dir: Path, out: Path, label: str) -> tuple[Path, float]:
+    """``superb run --quiet RUN_ARGS --runs-dir RUNS_DIR`` with its output in RUNS_DIR/log.txt
+    (SUPERB_DATA defaults to OUT/data); the new run directory and the wall time in seconds.
+    Raises RuntimeError when the run fails or writes no new run directory."""
     runs_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [
-        superb_exe(), "run", "--quiet", "--methods", methods, "--episodes", str(episodes),
-        "--data-seed", str(seed), "--runs-dir", str(runs_dir), *SCREEN_BASE, *args,
-    ]  # fmt: skip
+    cmd = [superb_exe(), "run", "--quiet", *run_args, "--runs-dir", str(runs_dir)]
     env = dict(os.environ)
     env.setdefault("SUPERB_DATA", str(out / "data"))
-    print(f"[screen] {setting} seed {seed}: {' '.join(cmd)}", flush=True)
+    print(f"[{label}] {' '.join(cmd)}", flush=True)
     before = newest_run(runs_dir)
     start = time.perf_counter()
     with (runs_dir / "log.txt").open("a") as log:
@@ -225,7 +223,18 @@ def run_one(setting: str, seed: int, out: Path, episodes: int, methods: str) -> 
     wall = time.perf_counter() - start
     run_dir = newest_run(runs_dir)
     if proc.returncode != 0 or run_dir is None or run_dir == before:
-        raise RuntimeError(f"{setting} seed {seed} failed (rc {proc.returncode}); see {log.name}")
+        raise RuntimeError(f"{label} failed (rc {proc.returncode}); see {log.name}")
+    return run_dir, wall
+
+
+def run_one(setting: str, seed: int, out: Path, episodes: int, methods: str) -> dict:
+    args = SETTINGS[setting]
+    run_args = [
+        "--methods", methods, "--episodes", str(episodes), "--data-seed", str(seed),
+        *SCREEN_BASE, *args,
+    ]  # fmt: skip
+    runs_dir = out / "runs" / f"{setting}-s{seed}"
+    run_dir, wall = run_superb(run_args, runs_dir, out, f"screen {setting} seed {seed}")
     return summarize(setting, seed, run_dir, wall, args)
 
 

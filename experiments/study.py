@@ -23,17 +23,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from screen_demo import newest_run, superb_exe
+from screen_demo import load_rows, run_superb
+
+from superb.experiment import column_name, column_order
 
 SETTINGS: dict[str, list[str]] = {
     "default": [],
@@ -140,38 +139,16 @@ def run_job(
     episodes: int,
     methods: str,
 ) -> dict[str, Any]:
-    runs_dir = out / "runs" / job_key(setting, dataset, data_seed)
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [
-        superb_exe(), "run", "--quiet", "--dataset", DATASETS[dataset],
-        "--methods", methods, "--episodes", str(episodes), "--seeds", str(train_seeds),
-        "--data-seed", str(data_seed), "--runs-dir", str(runs_dir), *SETTINGS[setting],
+    key = job_key(setting, dataset, data_seed)
+    run_args = [
+        "--dataset", DATASETS[dataset], "--methods", methods, "--episodes", str(episodes),
+        "--seeds", str(train_seeds), "--data-seed", str(data_seed), *SETTINGS[setting],
     ]  # fmt: skip
-    env = dict(os.environ)
-    env.setdefault("SUPERB_DATA", str(out / "data"))
-    print(f"[study] {job_key(setting, dataset, data_seed)}: {' '.join(cmd)}", flush=True)
-    before = newest_run(runs_dir)
-    start = time.perf_counter()
-    with (runs_dir / "log.txt").open("a") as log:
-        proc = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, check=False)
-    wall = time.perf_counter() - start
-    run_dir = newest_run(runs_dir)
-    if proc.returncode != 0 or run_dir is None or run_dir == before:
-        raise RuntimeError(f"{job_key(setting, dataset, data_seed)} failed; see {log.name}")
+    run_dir, wall = run_superb(run_args, out / "runs" / key, out, f"study {key}")
     return summarize(setting, dataset, data_seed, run_dir, wall)
 
 
 # ------------------------------------------------------------------------- the table
-COLUMN_ORDER = ["bc", "pbc", "rvs", "iql"]
-NAMES = {"bc": "BC", "pbc": "%BC", "rvs": "RvS", "iql": "IQL"}
-
-
-def column_sort_key(column: str) -> tuple[int, int]:
-    if column in COLUMN_ORDER:
-        return (COLUMN_ORDER.index(column) if column != "iql" else 99, 0)
-    return (50, int(column[2:]))
-
-
 def mean_std(values: list[float]) -> str:
     array = np.asarray(values, dtype=float)
     return f"{array.mean():.0f} ± {array.std():.0f}"
@@ -186,10 +163,10 @@ def group_rows(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[st
 
 def table_lines(rows: list[dict[str, Any]]) -> list[str]:
     """The study table: one line per (setting, dataset) over all its jobs."""
-    columns = sorted({c for r in rows for c in r["columns"]}, key=column_sort_key)
+    columns = sorted({c for r in rows for c in r["columns"]}, key=column_order)
     head = [
         "setting", "dataset", "runs (data x train seeds), episodes each",
-        *[NAMES.get(c, f"SB({c[2:]})") for c in columns],
+        *[column_name(c) for c in columns],
         "best SB > RvS (data seeds, train seed 0)", "best SB final dist",
         "label error vs truth (last iter)", "over-estimated fraction", "wall s / job",
     ]  # fmt: skip
@@ -217,7 +194,7 @@ def table_lines(rows: list[dict[str, Any]]) -> list[str]:
                 if best in r["columns"] and "rvs" in r["columns"]
             )
             dists = [s["dist"] for r in group for s in r["columns"][best]]
-            cells += [f"{NAMES.get(best, f'SB({best[2:]})')}: {wins}/{len(group)}"]
+            cells += [f"{column_name(best)}: {wins}/{len(group)}"]
             cells += [f"{np.mean(dists):.2f}"]
         else:
             cells += ["", ""]
@@ -233,8 +210,8 @@ def table_lines(rows: list[dict[str, Any]]) -> list[str]:
 
 def detail_lines(rows: list[dict[str, Any]]) -> list[str]:
     """Per job: success / final distance per training seed for every column."""
-    columns = sorted({c for r in rows for c in r["columns"]}, key=column_sort_key)
-    head = ["setting", "dataset", "data seed", *[NAMES.get(c, f"SB({c[2:]})") for c in columns]]
+    columns = sorted({c for r in rows for c in r["columns"]}, key=column_order)
+    head = ["setting", "dataset", "data seed", *[column_name(c) for c in columns]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
         cells = [row["setting"], row["dataset"], str(row["data_seed"])]
@@ -260,13 +237,6 @@ def write_outputs(out: Path, rows: list[dict[str, Any]]) -> None:
         *detail_lines(rows),
     ]
     (out / "results.md").write_text("\n".join(text) + "\n")
-
-
-def load_rows(out: Path) -> list[dict[str, Any]]:
-    path = out / "rows.jsonl"
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def main() -> None:

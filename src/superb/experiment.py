@@ -86,6 +86,12 @@ class RunPlan:
             raise SuperbError(f"pbc_fraction must be in (0, 1], got {self.pbc_fraction}")
 
 
+def column_order(column: str) -> tuple[int, int]:
+    """Sort key of the table's columns: BC, %BC, RvS, SB(1..N), then IQL."""
+    order = {"bc": 0, "pbc": 1, "rvs": 2, "iql": 99}
+    return (order.get(column, 3), int(column[2:]) if column.startswith("sb") else 0)
+
+
 def columns(plan: RunPlan) -> list[str]:
     out = []
     for method in plan.methods:
@@ -93,8 +99,7 @@ def columns(plan: RunPlan) -> list[str]:
             out += [f"sb{n}" for n in sorted(set(plan.iterations))]
         else:
             out.append(method)
-    order = {"bc": 0, "pbc": 1, "rvs": 2, "iql": 99}
-    return sorted(out, key=lambda c: (order.get(c, 3), int(c[2:]) if c.startswith("sb") else 0))
+    return sorted(out, key=column_order)
 
 
 # ---------------------------------------------------------------------------- logging

@@ -42,8 +42,9 @@ def _all_columns(results: list[dict[str, Any]]) -> list[str]:
     seen: list[str] = []
     for result in results:
         seen += [c for c in result["columns"] if c not in seen]
-    order = {"bc": 0, "pbc": 1, "rvs": 2, "iql": 99}
-    return sorted(seen, key=lambda c: (order.get(c, 3), int(c[2:]) if c.startswith("sb") else 0))
+    from superb.experiment import column_order
+
+    return sorted(seen, key=column_order)
 
 
 def _values(result: dict[str, Any], column: str, which: str, key: str) -> np.ndarray:
@@ -240,15 +241,17 @@ def plot_calibration(run_dir: Path, path: Path, seed: int, max_points: int = 20_
     fig, axes = plt.subplots(
         1, len(labels), figsize=(3.2 * len(labels), 3.4), squeeze=False, sharey=True
     )
+    from superb.diagnostics import calibration
+
     for n, (ax, lab) in enumerate(zip(axes[0], labels, strict=True)):
-        error = lab - truth
+        stats = calibration(lab, truth)  # the same numbers as the diagnostics table
         ax.scatter(truth[pick], lab[pick], s=1, alpha=0.15, color="tab:blue", rasterized=True)
         ax.plot([low, high], [low, high], color="black", lw=0.8)
         ax.set_xlim(low, high)
         ax.set_ylim(low, high)
         title = "Monte-Carlo labels" if n == 0 else f"after iteration {n}"
         ax.set_title(
-            f"{title}\nmean error {error.mean():.0f}, over {np.mean(error > 1e-6):.1%}",
+            f"{title}\nmean error {stats['mean_error']:.0f}, over {stats['over_fraction']:.1%}",
             fontsize=8,
         )
         ax.set_xlabel("true optimal value", fontsize=8)
