@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +59,9 @@ def test_pointmaze_env_success_matches_labels() -> None:
     env = registry.make_env(spec)
     env.reset(seed=0)
     unwrapped = env.unwrapped
+    # the maze XML OGBench writes to the temp folder is not left behind
+    assert Path(unwrapped.fullpath).parent == Path(tempfile.gettempdir())
+    assert not Path(unwrapped.fullpath).exists()
     rng = np.random.default_rng(0)
     steps = np.concatenate([np.flatnonzero(success), rng.choice(np.flatnonzero(~success), 300)])
     for t in steps:
@@ -76,6 +80,9 @@ def test_maze2d_env_rewards_match_labels() -> None:
     obs, _ = env.reset(seed=0)
     assert obs.shape == data.observations.shape[1:]
     unwrapped = env.unwrapped
+    # nor the one Gymnasium-Robotics writes
+    assert Path(unwrapped.tmp_xml_file_path).parent == Path(tempfile.gettempdir())
+    assert not Path(unwrapped.tmp_xml_file_path).exists()
     goal = np.asarray(unwrapped.goal)
     next_xy = data.extras["infos/qpos"][1:, :2]
     # the data's sparse reward is the env's own rule against the env's fixed evaluation goal

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from superb.data.generators._maze_xml import discard_maze_xml
 from superb.data.trajectories import Trajectories
 from superb.errors import DataError, SuperbError
 
@@ -397,7 +398,8 @@ def make_env(spec: DatasetSpec, **overrides: Any) -> Any:
     if spec.generator is _maze2d_generator:
         return _maze2d_eval_env(spec)
     kwargs = {**spec.env.kwargs, **overrides}
-    return gym.make(spec.env.env_id, max_episode_steps=spec.env.max_episode_steps, **kwargs)
+    env = gym.make(spec.env.env_id, max_episode_steps=spec.env.max_episode_steps, **kwargs)
+    return discard_maze_xml(env)
 
 
 def make_vector_env(spec: DatasetSpec, num_envs: int) -> Any:

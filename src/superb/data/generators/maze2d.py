@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from superb.data.generators._checks import require_choice, require_int, require_noise
+from superb.data.generators._maze_xml import discard_maze_xml
 from superb.data.generators.pointmaze import bfs_distances
 
 __all__ = [
@@ -213,13 +214,14 @@ def make_maze2d_env(maze: str, reward: str = "sparse", max_episode_steps: int | 
     gymnasium.register_envs(gymnasium_robotics)
     maze = require_choice("maze", maze, MAZES)
     reward = require_choice("reward", reward, REWARDS)
-    return gymnasium.make(
+    env = gymnasium.make(
         ENV_IDS[maze],
         continuing_task=True,
         reset_target=False,
         reward_type=reward,
         max_episode_steps=max_episode_steps or MAX_EPISODE_STEPS[maze],
     )
+    return discard_maze_xml(env)
 
 
 def _random_target(

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from superb.data.generators._checks import require_choice, require_int, require_noise
+from superb.data.generators._maze_xml import discard_maze_xml
 
 __all__ = [
     "ACTION_NOISE",
@@ -242,9 +243,10 @@ def make_pointmaze_env(maze: str, max_episode_steps: int) -> Any:
     import ogbench  # noqa: F401  (registers the pointmaze envs)
 
     require_choice("maze", maze, MAZES)
-    return gymnasium.make(
+    env = gymnasium.make(
         f"pointmaze-{maze}-v0", terminate_at_goal=False, max_episode_steps=max_episode_steps
     )
+    return discard_maze_xml(env)
 
 
 class PositionNoise:
