@@ -204,6 +204,7 @@ def summarize(setting: str, seed: int, run_dir: Path, wall: float, args: list[st
 # screen means the same after the preset took the winning values.
 SCREEN_BASE = [
     "--set", "augment.top_k=5", "--set", "targets.top_k=5", "--set", "targets.delta=0",
+    "--set", "evaluation.actions=mean",
 ]  # fmt: skip
 
 

@@ -34,12 +34,17 @@ from screen_demo import load_rows, run_superb
 
 from superb.experiment import column_name, column_order
 
+# The quick preset samples actions from the policy's Gaussian (evaluation.actions=sample);
+# the "mean-" settings are the same settings evaluated with mean actions, the preset's
+# behaviour before the study found that sampling fixes most failures.
+MEAN = ["--set", "evaluation.actions=mean"]
 SETTINGS: dict[str, list[str]] = {
     "default": [],
+    # the default with --train-seeds 3 (network-seed variance)
+    "default-3train": [],
     # the default again, recorded from a run with --methods bc,pbc,iql,rvs,superb, 3
     # training seeds and 20 episodes (the issue-6 table), so BC, %BC and IQL join the table
     "default-baselines": [],
-    "default-3train": [],  # the default with --train-seeds 3 (network-seed variance)
     # pessimistic proposals: the ensemble's minimum instead of its mean
     "min": ["--set", "augment.aggregate=min"],
     "min-iter4": ["--set", "augment.aggregate=min", "--iterations", "1,2,3,4"],
@@ -56,8 +61,8 @@ SETTINGS: dict[str, list[str]] = {
     "delta40": ["--set", "targets.delta=40"],
     "static": ["--set", "targets.rule=static", "--set", "targets.delta=0"],
     "clip": ["--set", "targets.clip=true"],
-    # policy
-    "mse": ["--set", "policy.loss=mse"],
+    # policy (an MSE policy has no distribution to sample: mean actions)
+    "mse": ["--set", "policy.loss=mse", *MEAN],
     "pol512": ["--set", "policy.hidden=[512,512]"],
     "pol20": ["--set", "policy.epochs=20"],
     # data size
@@ -68,6 +73,13 @@ SETTINGS: dict[str, list[str]] = {
     "200k-iter5": ["--data-size", "200000", "--iterations", "1,2,3,4,5"],
     "1m-iter5": ["--data-size", "1000000", "--iterations", "1,2,3,4,5"],
 }
+# the settings measured with mean actions, each named after the setting it repeats
+MEAN_OF = {
+    "mean": "default", "mean-3train": "default-3train", "mean-baselines": "default-baselines",
+    "mean-min": "min", "mean-clip": "clip", "mean-pol20": "pol20", "mean-pol512": "pol512",
+    "mean-iter5": "iter5", "mean-200k-iter5": "200k-iter5",
+}  # fmt: skip
+SETTINGS.update({name: [*SETTINGS[base], *MEAN] for name, base in MEAN_OF.items()})
 DATASETS = {
     "medium": "pointmaze-medium-stitch-singletask",
     "large": "pointmaze-large-stitch-singletask",

@@ -94,3 +94,22 @@ def test_unknown_preset_and_field() -> None:
         get_preset("fast")
     with pytest.raises(SuperbError, match=r"unknown config field 'qrn\.width'"):
         config_from_dict({"qrn": {"width": 3}})
+
+
+def test_evaluation_actions_per_preset_and_the_mse_combination() -> None:
+    assert get_preset("quick").evaluation.actions == "sample"
+    # the RvS code evaluates the Gaussian's mean; the paper presets keep it
+    assert get_preset("paper-antmaze").evaluation.actions == "mean"
+    assert get_preset("paper-gym").evaluation.actions == "mean"
+    # an MSE policy has nothing to sample: one clear error once all overrides are in, in
+    # either order of the two fields
+    with pytest.raises(SuperbError, match="evaluation.actions=mean"):
+        apply_overrides(get_preset("quick"), ["policy.loss=mse"])
+    for order in (
+        ["policy.loss=mse", "evaluation.actions=mean"],
+        ["evaluation.actions=mean", "policy.loss=mse"],
+    ):
+        config = apply_overrides(get_preset("quick"), order)
+        assert (config.policy.loss, config.evaluation.actions) == ("mse", "mean")
+    with pytest.raises(SuperbError, match="evaluation.actions must be one of"):
+        apply_overrides(get_preset("quick"), ["evaluation.actions=mode"])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
@@ -31,6 +32,7 @@ from superb.baselines.iql import (
     HISTORY_KEYS,
     expectile_loss,
     read_iql_metadata,
+    sample_actions,
     with_run_discount,
 )
 from superb.checkpoint import save_checkpoint
@@ -177,6 +179,21 @@ def test_chain_policy_moves_right_everywhere(chain_model) -> None:
     assert (actions[:, 0] > 0.05).all(), actions[:, 0]
     expected = awr_mean_action(v, right, left, CHAIN.temperature, CHAIN.max_weight)
     np.testing.assert_allclose(actions[:, 0], expected, atol=0.1)
+
+
+def test_sampled_actions_follow_the_actor_gaussian(chain_model) -> None:
+    """At one state: mean = the deterministic action, std = exp(log_std), clipped to [-1, 1]."""
+    states = np.repeat(EYE[:1], 20_000, axis=0)
+    samples = sample_actions(chain_model, states, np.random.default_rng(0))[:, 0]
+    mean = act(chain_model, EYE[:1])[0, 0]
+    std = float(np.exp(np.asarray(chain_model.params["actor"]["params"]["log_std"]))[0])
+    assert samples.min() >= -1.0 and samples.max() <= 1.0
+    for x in (mean - std, mean, mean + 0.5 * std):
+        if -1.0 < x < 1.0:  # inside the box the clipped law's CDF is the Gaussian's
+            expected = 0.5 * (1.0 + math.erf((x - mean) / (std * math.sqrt(2.0))))
+            assert abs(np.mean(samples <= x) - expected) < 0.015, x
+    again = sample_actions(chain_model, states, np.random.default_rng(0))
+    np.testing.assert_array_equal(samples, again[:, 0])
 
 
 def test_chain_q_values_match_the_fixed_point(chain_model) -> None:

@@ -25,6 +25,7 @@ from superb.policy import (
     log_prob,
     policy_std,
     read_policy_metadata,
+    sample_actions,
     save_policy,
     top_fraction_mask,
     train_policy,
@@ -284,6 +285,39 @@ def test_log_prob_matches_entropy_of_the_noise(noisy_model):
     values = log_prob(noisy_model, s, a)
     assert values.shape == (5000,)
     assert abs(values.mean() - expected) < 0.05
+
+
+def _normal_cdf(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.vectorize(math.erf)(x / math.sqrt(2.0)))
+
+
+def test_sampled_actions_follow_the_fitted_gaussian(noisy_model):
+    """Samples at one state have the data's law: mean 0.5 s_0, std 0.2, cut to the bound."""
+    state = np.array([[0.8, 0.0, 0.0]])
+    states = np.repeat(state, 20_000, axis=0)
+    samples = sample_actions(noisy_model, states, None, np.random.default_rng(1))[:, 0]
+    mean, std = act(noisy_model, state)[0, 0], policy_std(noisy_model)[0]
+    assert abs(samples.mean() - 0.5 * 0.8) < 0.03  # the data's conditional mean
+    assert abs(samples.std() - 0.2) < 0.03  # the data's noise
+    for x in (0.1, 0.3, 0.4, 0.5, 0.7):  # the empirical CDF is the model's Gaussian
+        empirical = np.mean(samples <= x)
+        assert abs(empirical - _normal_cdf(np.array((x - mean) / std))) < 0.015, x
+    far = sample_actions(
+        noisy_model, np.repeat([[2.0, 0.0, 0.0]], 20_000, 0), None, np.random.default_rng(2)
+    )
+    assert far.max() == 1.0 and far.min() >= -1.0  # clipped to the action bound
+    # a seeded generator gives the same actions; another seed others
+    again = sample_actions(noisy_model, states, None, np.random.default_rng(1))[:, 0]
+    np.testing.assert_array_equal(samples, again)
+    other = sample_actions(noisy_model, states, None, np.random.default_rng(3))[:, 0]
+    assert not np.array_equal(samples, other)
+
+
+def test_sampling_an_mse_policy_raises(data):
+    s, a, g = data
+    model = train_policy(s, a, g, dataclasses.replace(TINY, loss="mse", epochs=1), seed=0)
+    with pytest.raises(SuperbError, match="no action distribution"):
+        sample_actions(model, s[:2], g[:2], np.random.default_rng(0))
 
 
 def test_mse_policy_has_unit_std(data):

@@ -41,16 +41,19 @@ from superb.returns import REWARD_TRANSFORMS
 __all__ = [
     "PRESETS",
     "AugmentConfig",
+    "EvaluationConfig",
     "LabelConfig",
     "SuperbConfig",
     "TargetConfig",
     "apply_overrides",
+    "check_consistent",
     "config_from_dict",
     "config_to_dict",
     "get_preset",
 ]
 
 TARGET_RULES: tuple[str, ...] = ("dynamic", "static")
+ACTION_CHOICES: tuple[str, ...] = ("mean", "sample")
 
 
 def _choice(section: str, name: str, value: object, choices: tuple[str, ...]) -> None:
@@ -116,6 +119,24 @@ class TargetConfig:
 
 
 @dataclass(frozen=True)
+class EvaluationConfig:
+    """How every column's policy acts in the simulator.
+
+    ``actions="mean"`` takes the Gaussian's mean (the RvS code's practice, deterministic);
+    ``"sample"`` draws each action from the trained Gaussian p(a | s, g), the policy the paper
+    defines (Section 2), from a generator seeded per evaluation, so runs still reproduce.
+    With near-deterministic dynamics a mean-action policy that meets a spot where the data's
+    actions average to almost nothing stays there for the rest of the episode; sampling moves
+    it on (experiments/README.md measures both).
+    """
+
+    actions: str = "mean"
+
+    def __post_init__(self) -> None:
+        _choice("evaluation", "actions", self.actions, ACTION_CHOICES)
+
+
+@dataclass(frozen=True)
 class SuperbConfig:
     labels: LabelConfig = field(default_factory=LabelConfig)
     qrn: QRNConfig = field(default_factory=QRNConfig)
@@ -123,7 +144,22 @@ class SuperbConfig:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     targets: TargetConfig = field(default_factory=TargetConfig)
     iql: IQLConfig = field(default_factory=lambda: iql_preset("quick"))  # the IQL column
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     seed: int = 0
+
+
+def check_consistent(config: SuperbConfig) -> SuperbConfig:
+    """``config`` when its sections agree with each other; a one-line error otherwise.
+
+    Checked once a config is complete (after all overrides), not per field, so that overrides
+    can change two fields that only make sense together in either order.
+    """
+    if config.evaluation.actions == "sample" and config.policy.loss == "mse":
+        raise SuperbError(
+            "evaluation.actions=sample needs a distribution to sample, but policy.loss=mse "
+            "trains none: set evaluation.actions=mean"
+        )
+    return config
 
 
 def _paper_antmaze() -> SuperbConfig:
@@ -160,6 +196,9 @@ def _quick() -> SuperbConfig:
         augment=AugmentConfig(iterations=3, aggregate="mean", top_k=2),
         policy=PolicyConfig(hidden=(256, 256), epochs=10),
         targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=1, delta=20.0),
+        # Sampled actions: SB(2) reaches the goal in 8 of 9 (data, training) seed pairs on the
+        # medium stitch maze against 5 of 9 with mean actions (experiments/README.md).
+        evaluation=EvaluationConfig(actions="sample"),
     )
 
 
@@ -269,7 +308,7 @@ def apply_overrides(config: SuperbConfig, overrides: list[str]) -> SuperbConfig:
             raise SuperbError(f"override '{override}' is not of the form section.field=value")
         names = path.strip().split(".")
         config = _replace_path(config, names, _parse_value(raw.strip()), path.strip())
-    return config
+    return check_consistent(config)
 
 
 def _replace_path(obj: Any, names: list[str], value: Any, full: str) -> Any:

@@ -312,7 +312,7 @@ def _policy_stage(
 ) -> dict[str, Any]:
     """Train one column's policy with periodic evaluation; its record of evaluations."""
     from superb.evaluate import TargetRule
-    from superb.policy import act, save_policy, train_policy
+    from superb.policy import act, sample_actions, save_policy, train_policy
 
     folder = _seed_dir(ctx, seed)
     done = folder / f"{column}.json"
@@ -332,7 +332,11 @@ def _policy_stage(
     def on_epoch(epoch: int, model: Any) -> None:
         if evaluate is None:
             return
-        summary = evaluate(lambda o, g: act(model, o, g), targets)
+        noise = _action_noise(ctx, seed, column)
+        if noise is None:
+            summary = evaluate(lambda o, g: act(model, o, g), targets)
+        else:
+            summary = evaluate(lambda o, g: sample_actions(model, o, g, noise), targets)
         record = {"seed": seed, "column": column, "epoch": epoch, **summary}
         evaluations.append(record)
         ctx.metrics.add(record)
@@ -361,6 +365,14 @@ def _policy_stage(
     return record
 
 
+def _action_noise(ctx: Context, seed: int, column: str) -> np.random.Generator | None:
+    """The noise for one evaluation's sampled actions (``evaluation.actions=sample``): a fresh
+    generator seeded by (seed, column), so every evaluation reproduces; None for mean actions."""
+    if ctx.config.evaluation.actions == "mean":
+        return None
+    return np.random.default_rng(stage_seed(seed, 50, _column_index(column)))
+
+
 def _column_index(column: str) -> int:
     order = ["bc", "pbc", "rvs", "iql"]
     return order.index(column) if column in order else 10 + int(column[2:])
@@ -383,6 +395,7 @@ def _column_record(
 
 def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
     from superb.baselines.iql import act as iql_act
+    from superb.baselines.iql import sample_actions as iql_sample
     from superb.baselines.iql import save_iql, train_iql_on, with_run_discount
     from superb.evaluate import TargetRule
 
@@ -400,7 +413,11 @@ def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
     evaluations = []
     evaluate = _evaluator(ctx, seed)
     if evaluate is not None:
-        summary = evaluate(lambda o, g: iql_act(model, o), TargetRule("none"))
+        noise = _action_noise(ctx, seed, "iql")
+        if noise is None:
+            summary = evaluate(lambda o, g: iql_act(model, o), TargetRule("none"))
+        else:
+            summary = evaluate(lambda o, g: iql_sample(model, o, noise), TargetRule("none"))
         record = {"seed": seed, "column": "iql", "epoch": config.steps, **summary}
         evaluations.append(record)
         ctx.metrics.add(record)

@@ -60,6 +60,7 @@ __all__ = [
     "log_prob",
     "policy_std",
     "read_policy_metadata",
+    "sample_actions",
     "save_policy",
     "top_fraction_mask",
     "train_policy",
@@ -460,6 +461,9 @@ def _act(model: PolicyModel, observations: jax.Array, targets: jax.Array | None)
     return mean if bound is None else jnp.clip(mean, -bound, bound)
 
 
+_distribution = jax.jit(_mean_and_log_std)
+
+
 @jax.jit
 def _log_prob(
     model: PolicyModel, observations: jax.Array, actions: jax.Array, targets: jax.Array | None
@@ -500,6 +504,25 @@ def act(model: PolicyModel, observations: Any, targets: Any = None) -> np.ndarra
     """
     obs, tgt, single = _batch_inputs(model, observations, targets)
     actions = np.asarray(_act(model, obs, tgt))
+    return actions[0] if single else actions
+
+
+def sample_actions(
+    model: PolicyModel, observations: Any, targets: Any, rng: np.random.Generator
+) -> np.ndarray:
+    """Actions drawn from the Gaussian p(a | s, g) (then clipped to ``±config.action_bound``).
+
+    ``rng`` supplies the noise, so a seeded generator gives the same actions every run. An
+    ``mse`` policy has no distribution to sample and raises :class:`SuperbError`.
+    """
+    if model.config.loss == "mse":
+        raise SuperbError("an mse policy has no action distribution to sample; use mean actions")
+    obs, tgt, single = _batch_inputs(model, observations, targets)
+    mean, log_std = _distribution(model, obs, tgt)
+    mean, std = np.asarray(mean, np.float64), np.exp(np.asarray(log_std, np.float64))
+    actions = mean + std * rng.standard_normal(mean.shape)
+    bound = model.config.action_bound
+    actions = (actions if bound is None else np.clip(actions, -bound, bound)).astype(np.float32)
     return actions[0] if single else actions
 
 

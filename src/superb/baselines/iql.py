@@ -101,6 +101,7 @@ __all__ = [
     "load_iql",
     "q_value",
     "read_iql_metadata",
+    "sample_actions",
     "save_iql",
     "train_iql",
     "train_iql_on",
@@ -705,6 +706,22 @@ def act(model: IQLModel, observations: Any) -> np.ndarray:
     """
     obs, single = _observations(model, observations)
     actions = np.asarray(_act(model, obs))
+    return actions[0] if single else actions
+
+
+@jax.jit
+def _mean_and_std(model: IQLModel, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
+    actor = _actor(model.config, model.act_dim)
+    mean, log_std = actor.apply(model.params["actor"], _normalise(model, observations))
+    return mean, jnp.exp(log_std)
+
+
+def sample_actions(model: IQLModel, observations: Any, rng: np.random.Generator) -> np.ndarray:
+    """Actions drawn from the actor's Gaussian, clipped to [-1, 1]; ``rng`` gives the noise."""
+    obs, single = _observations(model, observations)
+    mean, std = (np.asarray(x, np.float64) for x in _mean_and_std(model, obs))
+    actions = np.clip(mean + std * rng.standard_normal(mean.shape), -1.0, 1.0)
+    actions = actions.astype(np.float32)
     return actions[0] if single else actions
 
 
