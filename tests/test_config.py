@@ -103,7 +103,7 @@ def test_evaluation_actions_per_preset_and_the_mse_combination() -> None:
     assert get_preset("paper-gym").evaluation.actions == "mean"
     # an MSE policy has nothing to sample: one clear error once all overrides are in, in
     # either order of the two fields
-    with pytest.raises(SuperbError, match="evaluation.actions=mean"):
+    with pytest.raises(SuperbError, match=r"evaluation\.actions=mean"):
         apply_overrides(get_preset("quick"), ["policy.loss=mse"])
     for order in (
         ["policy.loss=mse", "evaluation.actions=mean"],
@@ -111,5 +111,5 @@ def test_evaluation_actions_per_preset_and_the_mse_combination() -> None:
     ):
         config = apply_overrides(get_preset("quick"), order)
         assert (config.policy.loss, config.evaluation.actions) == ("mse", "mean")
-    with pytest.raises(SuperbError, match="evaluation.actions must be one of"):
+    with pytest.raises(SuperbError, match=r"evaluation\.actions must be one of"):
         apply_overrides(get_preset("quick"), ["evaluation.actions=mode"])
