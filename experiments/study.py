@@ -38,6 +38,7 @@ from superb.experiment import column_name, column_order
 # the "mean-" settings are the same settings evaluated with mean actions, the preset's
 # behaviour before the study found that sampling fixes most failures.
 MEAN = ["--set", "evaluation.actions=mean"]
+CLIP = ["--set", "targets.clip=true"]
 SETTINGS: dict[str, list[str]] = {
     "default": [],
     # the default with --train-seeds 3 (network-seed variance)
@@ -60,7 +61,7 @@ SETTINGS: dict[str, list[str]] = {
     "delta10": ["--set", "targets.delta=10"],
     "delta40": ["--set", "targets.delta=40"],
     "static": ["--set", "targets.rule=static", "--set", "targets.delta=0"],
-    "clip": ["--set", "targets.clip=true"],
+    "clip": CLIP,
     # policy (an MSE policy has no distribution to sample: mean actions)
     "mse": ["--set", "policy.loss=mse", *MEAN],
     "pol512": ["--set", "policy.hidden=[512,512]"],
@@ -71,6 +72,7 @@ SETTINGS: dict[str, list[str]] = {
     # more stitches (large maze)
     "iter5": ["--iterations", "1,2,3,4,5"],  # large: the registry's 1M transitions
     "200k-iter5": ["--data-size", "200000", "--iterations", "1,2,3,4,5"],
+    "200k-iter5-clip": ["--data-size", "200000", "--iterations", "1,2,3,4,5", *CLIP],
     "1m-iter5": ["--data-size", "1000000", "--iterations", "1,2,3,4,5"],
 }
 # the settings measured with mean actions, each named after the setting it repeats
