@@ -34,11 +34,6 @@ from screen_demo import load_rows, run_superb
 
 from superb.experiment import column_name, column_order
 
-# The quick preset samples actions from the policy's Gaussian (evaluation.actions=sample);
-# the "mean-" settings are the same settings evaluated with mean actions, the preset's
-# behaviour before the study found that sampling fixes most failures.
-MEAN = ["--set", "evaluation.actions=mean"]
-CLIP = ["--set", "targets.clip=true"]
 SETTINGS: dict[str, list[str]] = {
     "default": [],
     # the default with --train-seeds 3 (network-seed variance)
@@ -61,9 +56,9 @@ SETTINGS: dict[str, list[str]] = {
     "delta10": ["--set", "targets.delta=10"],
     "delta40": ["--set", "targets.delta=40"],
     "static": ["--set", "targets.rule=static", "--set", "targets.delta=0"],
-    "clip": CLIP,
+    "clip": ["--set", "targets.clip=true"],
     # policy (an MSE policy has no distribution to sample: mean actions)
-    "mse": ["--set", "policy.loss=mse", *MEAN],
+    "mse": ["--set", "policy.loss=mse", "--set", "evaluation.actions=mean"],
     "pol512": ["--set", "policy.hidden=[512,512]"],
     "pol20": ["--set", "policy.epochs=20"],
     # data size
@@ -72,16 +67,26 @@ SETTINGS: dict[str, list[str]] = {
     # more stitches (large maze)
     "iter5": ["--iterations", "1,2,3,4,5"],  # large: the registry's 1M transitions
     "200k-iter5": ["--data-size", "200000", "--iterations", "1,2,3,4,5"],
-    "200k-iter5-clip": ["--data-size", "200000", "--iterations", "1,2,3,4,5", *CLIP],
     "1m-iter5": ["--data-size", "1000000", "--iterations", "1,2,3,4,5"],
 }
-# the settings measured with mean actions, each named after the setting it repeats
-MEAN_OF = {
-    "mean": "default", "mean-3train": "default-3train", "mean-baselines": "default-baselines",
-    "mean-min": "min", "mean-clip": "clip", "mean-pol20": "pol20", "mean-pol512": "pol512",
-    "mean-iter5": "iter5", "mean-200k-iter5": "200k-iter5",
-}  # fmt: skip
-SETTINGS.update({name: [*SETTINGS[base], *MEAN] for name, base in MEAN_OF.items()})
+# Prefixes "MODIFIER+" undo a later change to the quick preset, so rows measured before it keep
+# their meaning: the quick preset samples actions and clips targets since this study found
+# that both help ("mean+unclipped+min" is the min setting as the preset was before).
+MODIFIERS: dict[str, list[str]] = {
+    "mean": ["--set", "evaluation.actions=mean"],
+    "unclipped": ["--set", "targets.clip=false"],
+}
+
+
+def setting_args(name: str) -> list[str]:
+    """The ``superb run`` arguments of a setting name such as ``mean+unclipped+min``."""
+    *modifiers, base = name.split("+")
+    unknown = [m for m in modifiers if m not in MODIFIERS] + ([] if base in SETTINGS else [base])
+    if unknown:
+        raise ValueError(f"unknown setting parts {unknown} in '{name}'")
+    return [arg for m in modifiers for arg in MODIFIERS[m]] + SETTINGS[base]
+
+
 DATASETS = {
     "medium": "pointmaze-medium-stitch-singletask",
     "large": "pointmaze-large-stitch-singletask",
@@ -105,7 +110,7 @@ def summarize(
         "setting": setting,
         "dataset": dataset,
         "data_seed": data_seed,
-        "args": " ".join(SETTINGS[setting]),
+        "args": " ".join(setting_args(setting)),
         "train_seeds": results["seeds"],
         "episodes": results["eval_episodes"],
         "data_size": results["dataset_info"].get("num_steps")
@@ -156,7 +161,7 @@ def run_job(
     key = job_key(setting, dataset, data_seed)
     run_args = [
         "--dataset", DATASETS[dataset], "--methods", methods, "--episodes", str(episodes),
-        "--seeds", str(train_seeds), "--data-seed", str(data_seed), *SETTINGS[setting],
+        "--seeds", str(train_seeds), "--data-seed", str(data_seed), *setting_args(setting),
     ]  # fmt: skip
     run_dir, wall = run_superb(run_args, out / "runs" / key, out, f"study {key}")
     return summarize(setting, dataset, data_seed, run_dir, wall)
@@ -255,7 +260,12 @@ def write_outputs(out: Path, rows: list[dict[str, Any]]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--settings", default="default", help=f"comma list of {list(SETTINGS)}")
+    parser.add_argument(
+        "--settings",
+        default="default",
+        help=f"comma list of {list(SETTINGS)}, each optionally prefixed by MODIFIER+ "
+        f"({list(MODIFIERS)})",
+    )
     parser.add_argument("--datasets", default="medium", help=f"comma list of {list(DATASETS)}")
     parser.add_argument("--data-seeds", default="0,1,2")
     parser.add_argument("--train-seeds", type=int, default=1, help="training seeds 0..K-1")
@@ -272,10 +282,14 @@ def main() -> None:
         return
     settings = [s for s in opts.settings.split(",") if s]
     datasets = [d for d in opts.datasets.split(",") if d]
-    unknown = [s for s in settings if s not in SETTINGS]
-    unknown += [d for d in datasets if d not in DATASETS]
+    for setting in settings:
+        try:
+            setting_args(setting)
+        except ValueError as error:
+            parser.error(str(error))
+    unknown = [d for d in datasets if d not in DATASETS]
     if unknown:
-        parser.error(f"unknown settings or datasets: {unknown}")
+        parser.error(f"unknown datasets: {unknown}")
     for dataset in datasets:
         for data_seed in (int(s) for s in opts.data_seeds.split(",")):
             for setting in settings:

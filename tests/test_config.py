@@ -113,3 +113,9 @@ def test_evaluation_actions_per_preset_and_the_mse_combination() -> None:
         assert (config.policy.loss, config.evaluation.actions) == ("mse", "mean")
     with pytest.raises(SuperbError, match=r"evaluation\.actions must be one of"):
         apply_overrides(get_preset("quick"), ["evaluation.actions=mode"])
+
+
+def test_quick_clips_targets_and_the_paper_presets_do_not() -> None:
+    assert get_preset("quick").targets.clip
+    assert not get_preset("paper-antmaze").targets.clip
+    assert not get_preset("paper-gym").targets.clip

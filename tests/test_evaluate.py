@@ -80,3 +80,31 @@ def test_clipped_static_targets_stay_feasible() -> None:
     rule = TargetRule("static", value=-1.0, gamma=0.5, low=-10.0, high=0.0)
     evaluate_policy(policy, rule, Corridor, 1)
     np.testing.assert_array_equal([t[0] for t in seen], [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def test_clipped_dynamic_targets_never_ask_for_more_than_the_best_return() -> None:
+    """The return model puts every state near -1; + delta 5 asks for about +4, above the best
+    feasible return 0 (what the quick preset's clip prevents), and - delta 50 for -51."""
+    from superb.qrn import QRNConfig, train_qrn
+
+    rng = np.random.default_rng(0)
+    observations = rng.uniform(-1, 4, (512, 1)).astype(np.float32)
+    labels = np.full(512, -1.0) + rng.normal(0, 0.05, 512)
+    config = QRNConfig(members=1, hidden=(16,), epochs=30, batch_size=64)
+    model = train_qrn(observations, labels, config, seed=0)
+    seen: list[np.ndarray] = []
+
+    def policy(obs: np.ndarray, targets: np.ndarray | None) -> np.ndarray:
+        seen.append(targets.copy())
+        return np.full((len(obs), 1), 0.5)
+
+    for delta, clipped in ((5.0, 0.0), (-50.0, -10.0)):
+        for bounds, expect_clipped in (({}, False), ({"low": -10.0, "high": 0.0}, True)):
+            seen.clear()
+            rule = TargetRule("dynamic", model=model, delta=delta, top_k=1, **bounds)
+            evaluate_policy(policy, rule, Corridor, 2)
+            values = np.concatenate(seen)
+            if expect_clipped:
+                np.testing.assert_array_equal(values, clipped)
+            else:  # about -1 + delta: the model's estimate, unclipped
+                assert np.all(np.abs(values - (delta - 1.0)) < 0.5), values

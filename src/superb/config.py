@@ -16,8 +16,9 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     Sized for a 2-core CPU (DESIGN.md section 9): QRN 3 x (3 x 256) for 4 epochs, policy
     2 x 256 for 10 epochs, the ``bootstrap`` end-of-episode rule, the dataset's own reward
     transform and discount (0.997 for the point mazes); proposals average the top 2 of 20
-    quantiles, targets are the top quantile + 20 (measured in experiments/README.md). The IQL
-    column runs 200k updates at the labels' discount (:func:`superb.baselines.iql_preset`).
+    quantiles, targets are the top quantile + 20 clipped to the feasible returns, and every
+    policy samples its actions (all measured in experiments/README.md). The IQL column runs
+    200k updates at the labels' discount (:func:`superb.baselines.iql_preset`).
 
 Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
 """
@@ -195,7 +196,10 @@ def _quick() -> SuperbConfig:
         # targets from the top quantile + 20 ask for the returns the labels actually reach.
         augment=AugmentConfig(iterations=3, aggregate="mean", top_k=2),
         policy=PolicyConfig(hidden=(256, 256), epochs=10),
-        targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=1, delta=20.0),
+        # Clipped to the feasible returns: near the goal the return model's top quantile
+        # overshoots the best possible return 0 (+16 on the medium maze, +85 on the large), and
+        # a policy asked for an impossible return walks into the corner past the goal.
+        targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=1, delta=20.0, clip=True),
         # Sampled actions: SB(2) reaches the goal in 8 of 9 (data, training) seed pairs on the
         # medium stitch maze against 5 of 9 with mean actions (experiments/README.md).
         evaluation=EvaluationConfig(actions="sample"),
