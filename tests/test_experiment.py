@@ -121,6 +121,8 @@ def test_run_writes_everything_and_report_regenerates(
         assert (labels["labels_1"] >= labels["labels_0"] - 1e-9).all()
     table = (run_dir / "results.md").read_text().strip()
     assert table in out
+    # the quick preset samples actions, and the table says so
+    assert results["eval_actions"] == "sample" and "actions sampled from each policy" in table
     report = invoke(["report", str(run_dir), "--out", str(tmp_path / "plots")], capsys)
     assert report.startswith(table)
     assert (tmp_path / "plots" / "iterations.png").read_bytes()[:4] == b"\x89PNG"

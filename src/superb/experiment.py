@@ -524,6 +524,7 @@ def run_experiment(
         "columns": cols,
         "seeds": list(plan.seeds),
         "eval_episodes": plan.eval_episodes,
+        "eval_actions": config.evaluation.actions,
         "records": {c: [records[c][s] for s in plan.seeds] for c in cols},
         "label_statistics": {str(s): v for s, v in label_stats.items()},
         "gamma": setup.gamma,

@@ -88,9 +88,12 @@ def results_table(results: list[dict[str, Any]]) -> str:
     scores = {r.get("score") for r in results}
     episodes = sorted({r.get("eval_episodes") for r in results})
     unit = "success rate in %" if scores == {"success"} else "normalized score"
+    actions = sorted({r.get("eval_actions", "mean") for r in results})
+    how = {"mean": "mean actions", "sample": "actions sampled from each policy"}
     text += (
         f"\n\nScores: {unit}, mean ± std over seeds of the last evaluation (best during "
-        f"training in brackets); {', '.join(map(str, episodes))} evaluation episodes each."
+        f"training in brackets); {', '.join(map(str, episodes))} evaluation episodes each, "
+        f"{' / '.join(how.get(a, a) for a in actions)}."
     )
     if not all(r.get("evaluated", True) for r in results):
         text += " Datasets without a known evaluation environment have no scores."
