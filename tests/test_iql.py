@@ -188,6 +188,7 @@ def test_sampled_actions_follow_the_actor_gaussian(chain_model) -> None:
     mean = act(chain_model, EYE[:1])[0, 0]
     std = float(np.exp(np.asarray(chain_model.params["actor"]["params"]["log_std"]))[0])
     assert samples.min() >= -1.0 and samples.max() <= 1.0
+    assert -1.0 < mean < 1.0  # so the CDF is checked at the mean at least
     for x in (mean - std, mean, mean + 0.5 * std):
         if -1.0 < x < 1.0:  # inside the box the clipped law's CDF is the Gaussian's
             expected = 0.5 * (1.0 + math.erf((x - mean) / (std * math.sqrt(2.0))))

@@ -332,11 +332,14 @@ def _policy_stage(
     def on_epoch(epoch: int, model: Any) -> None:
         if evaluate is None:
             return
-        noise = _action_noise(ctx, seed, column)
-        if noise is None:
-            summary = evaluate(lambda o, g: act(model, o, g), targets)
-        else:
-            summary = evaluate(lambda o, g: sample_actions(model, o, g, noise), targets)
+        actions = _acting(
+            ctx,
+            seed,
+            column,
+            lambda o, g: act(model, o, g),
+            lambda o, g, noise: sample_actions(model, o, g, noise),
+        )
+        summary = evaluate(actions, targets)
         record = {"seed": seed, "column": column, "epoch": epoch, **summary}
         evaluations.append(record)
         ctx.metrics.add(record)
@@ -365,12 +368,19 @@ def _policy_stage(
     return record
 
 
-def _action_noise(ctx: Context, seed: int, column: str) -> np.random.Generator | None:
-    """The noise for one evaluation's sampled actions (``evaluation.actions=sample``): a fresh
-    generator seeded by (seed, column), so every evaluation reproduces; None for mean actions."""
+def _acting(
+    ctx: Context,
+    seed: int,
+    column: str,
+    mean: Callable[[np.ndarray, np.ndarray | None], np.ndarray],
+    sample: Callable[[np.ndarray, np.ndarray | None, np.random.Generator], np.ndarray],
+) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
+    """The action function for one evaluation under ``evaluation.actions``: ``mean``, or
+    ``sample`` with a fresh generator seeded by (seed, column), so every evaluation reproduces."""
     if ctx.config.evaluation.actions == "mean":
-        return None
-    return np.random.default_rng(stage_seed(seed, 50, _column_index(column)))
+        return mean
+    noise = np.random.default_rng(stage_seed(seed, 50, _column_index(column)))
+    return lambda o, g: sample(o, g, noise)
 
 
 def _column_index(column: str) -> int:
@@ -413,11 +423,14 @@ def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
     evaluations = []
     evaluate = _evaluator(ctx, seed)
     if evaluate is not None:
-        noise = _action_noise(ctx, seed, "iql")
-        if noise is None:
-            summary = evaluate(lambda o, g: iql_act(model, o), TargetRule("none"))
-        else:
-            summary = evaluate(lambda o, g: iql_sample(model, o, noise), TargetRule("none"))
+        actions = _acting(
+            ctx,
+            seed,
+            "iql",
+            lambda o, g: iql_act(model, o),
+            lambda o, g, noise: iql_sample(model, o, noise),
+        )
+        summary = evaluate(actions, TargetRule("none"))
         record = {"seed": seed, "column": "iql", "epoch": config.steps, **summary}
         evaluations.append(record)
         ctx.metrics.add(record)

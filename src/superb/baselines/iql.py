@@ -666,9 +666,15 @@ def _normalise(model: IQLModel, observations: jax.Array) -> jax.Array:
 
 
 @jax.jit
-def _act(model: IQLModel, observations: jax.Array) -> jax.Array:
+def _mean_and_std(model: IQLModel, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
     actor = _actor(model.config, model.act_dim)
-    mean, _ = actor.apply(model.params["actor"], _normalise(model, observations))
+    mean, log_std = actor.apply(model.params["actor"], _normalise(model, observations))
+    return mean, jnp.exp(log_std)
+
+
+@jax.jit
+def _act(model: IQLModel, observations: jax.Array) -> jax.Array:
+    mean, _ = _mean_and_std(model, observations)
     return jnp.clip(mean, -1.0, 1.0)
 
 
@@ -707,13 +713,6 @@ def act(model: IQLModel, observations: Any) -> np.ndarray:
     obs, single = _observations(model, observations)
     actions = np.asarray(_act(model, obs))
     return actions[0] if single else actions
-
-
-@jax.jit
-def _mean_and_std(model: IQLModel, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-    actor = _actor(model.config, model.act_dim)
-    mean, log_std = actor.apply(model.params["actor"], _normalise(model, observations))
-    return mean, jnp.exp(log_std)
 
 
 def sample_actions(model: IQLModel, observations: Any, rng: np.random.Generator) -> np.ndarray:
