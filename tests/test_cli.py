@@ -141,3 +141,14 @@ def test_missing_file_and_real_process(tmp_path: Path) -> None:
     assert "Traceback" not in result.stderr
     assert result.stderr.strip().count("\n") == 0
     assert "nope.csv: field 'file': cannot read" in result.stderr
+
+
+def test_seeds_accept_a_start() -> None:
+    from superb.cli import parse_seeds
+    from superb.errors import SuperbError
+
+    assert parse_seeds("3") == (0, 1, 2)
+    assert parse_seeds("3:6") == (3, 4, 5)
+    for bad in ("0", "6:3", "-1:2", "a", "1:b"):
+        with pytest.raises(SuperbError, match="--seeds"):
+            parse_seeds(bad)

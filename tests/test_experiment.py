@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from superb.cli import main
+from superb.data import Trajectories
 
 TINY = [
     "--set",
@@ -228,3 +229,34 @@ def test_iql_column_uses_the_label_discount(
     assert record["last"]["episodes"] == 2 and 0.0 <= record["last"]["success"] <= 1.0
     header = next(line for line in out.splitlines() if line.startswith("| task"))
     assert "IQL" in header and "RvS" in header
+
+
+def test_pbc_ranks_recorded_trajectories_by_their_first_monte_carlo_label() -> None:
+    """Three recorded trajectories; A reaches the goal at its 2nd step and is split there.
+
+    Hand-computed with gamma 0.9 and floor -10: the Monte-Carlo label at each trajectory's
+    first step is A -1, B -1 - 0.9 - 0.81 - 0.729 + 0.9^4 (-10) = -10, C -1 - 0.9 = -1.9. The
+    top 30% (one of three) is A, all five of its steps, the part after the success included.
+    Ranking the four fragments by summed reward would keep A's first fragment and C instead.
+    """
+    from superb.augment import label_setup
+    from superb.experiment import trajectory_scores
+    from superb.policy import top_fraction_mask
+
+    rewards = np.array([-1, 0, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0], dtype=float)
+    timeouts = np.zeros(12, dtype=bool)
+    timeouts[[4, 8]] = True
+    terminals = np.zeros(12, dtype=bool)
+    terminals[11] = True
+    recorded = Trajectories.from_arrays(
+        np.zeros((12, 2)), np.zeros((12, 2)), rewards, terminals, timeouts
+    )
+    success = rewards == 0
+    data = recorded.terminate_at(success)
+    assert data.num_episodes == 4 and recorded.num_episodes == 3
+    setup = label_setup(data, gamma=0.9, end_rule="bootstrap", floor=-10.0)
+    ids, scores = trajectory_scores(data, setup)
+    np.testing.assert_array_equal(ids, [0] * 5 + [1] * 4 + [2] * 3)
+    np.testing.assert_allclose(scores, [-1.0, -10.0, -1.9])
+    keep = top_fraction_mask(ids, scores, 0.3)
+    np.testing.assert_array_equal(np.flatnonzero(keep), [0, 1, 2, 3, 4])

@@ -439,6 +439,18 @@ def _int_list(text: str, what: str) -> tuple[int, ...]:
     return values
 
 
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``"3"`` -> (0, 1, 2); ``"3:6"`` -> (3, 4, 5): training seeds beyond 0..N-1."""
+    start, sep, stop = text.strip().partition(":")
+    try:
+        first, end = (int(start), int(stop)) if sep else (0, int(start))
+    except ValueError:
+        raise SuperbError(f"--seeds must be N or START:STOP (integers), got '{text}'") from None
+    if first < 0 or end <= first:
+        raise SuperbError(f"--seeds '{text}' names no seed (need 0 <= START < STOP, or N >= 1)")
+    return tuple(range(first, end))
+
+
 def _load_config_file(path: Path) -> dict[str, object]:
     try:
         text = path.read_text()
@@ -484,7 +496,9 @@ def run(
     iterations: Annotated[str, typer.Option(help="SUPERB iteration counts, e.g. 1,2,3.")] = (
         "1,2,3"
     ),
-    seeds: Annotated[int, typer.Option(help="Number of training seeds (0..N-1).")] = 1,
+    seeds: Annotated[
+        str, typer.Option(help="Training seeds: N (0..N-1) or START:STOP (START..STOP-1).")
+    ] = "1",
     preset: Annotated[str, typer.Option(help="quick, paper-antmaze or paper-gym.")] = "quick",
     config_file: Annotated[
         Path | None, typer.Option("--config", help="TOML/YAML/JSON file of config fields.")
@@ -536,7 +550,7 @@ def run(
             dataset=dataset,
             methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
             iterations=_int_list(iterations, "--iterations"),
-            seeds=tuple(range(seeds)),
+            seeds=parse_seeds(seeds),
             data_seed=data_seed,
             data_size=DEMO_SIZE if is_demo else data_size,
             eval_episodes=episodes or (QUICK_EPISODES if preset == "quick" else 100),

@@ -255,8 +255,19 @@ def _fmt(stats: dict[str, float]) -> str:
     return ", ".join(f"{k} {v:.4g}" for k, v in stats.items())
 
 
-def _episode_returns(ctx: Context) -> np.ndarray:
-    return np.add.reduceat(ctx.setup.rewards, ctx.data.episode_starts[:-1])
+def trajectory_scores(data: Any, setup: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(trajectory id of every step, score of every trajectory)`` for %BC's ranking.
+
+    A trajectory is one as recorded, before success states split it into episodes, and its
+    score is the Monte-Carlo label (discounted return-to-go) at its first step, as CORL ranks
+    whole trajectories by discounted return. Summing rewards per episode instead would rank
+    the fragments a success split leaves: short timeout tails and one-step goal pieces.
+    """
+    from superb.augment import monte_carlo_labels
+
+    labels = monte_carlo_labels(data, setup)
+    starts = data.recorded_trajectory_starts[:-1]
+    return data.trajectory_ids, labels[starts]
 
 
 def _evaluator(ctx: Context, seed: int) -> Callable[..., dict[str, float]] | None:
@@ -348,14 +359,15 @@ def _policy_stage(
     every = ctx.plan.eval_every if 0 < ctx.plan.eval_every < epochs else epochs
     if epochs % every:
         log.warning("eval_every %d does not divide %d epochs", every, epochs)
+    trajectory_ids, scores = trajectory_scores(ctx.data, ctx.setup)
     model = train_policy(
         ctx.data.observations,
         ctx.data.actions,
         labels if conditioned else None,
         policy_config,
         stage_seed(seed, 30, _column_index(column)),
-        episode_ids=ctx.data.episode_ids,
-        episode_returns=_episode_returns(ctx),
+        episode_ids=trajectory_ids,
+        episode_returns=scores,
         progress=ctx.progress,
         on_epoch=on_epoch,
         every=every,

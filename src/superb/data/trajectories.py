@@ -88,6 +88,9 @@ class Trajectories:
     extras: Mapping[str, np.ndarray] = field(default_factory=dict)
     # JSON-able facts about where the data came from (format, source, boundary repairs, ...).
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    # The boundaries of the recorded trajectories when :meth:`terminate_at` has cut them into
+    # several episodes (success states that end the task); None: every episode is one.
+    trajectory_starts: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in ("observations", "actions", "rewards", "terminals", "timeouts"):
@@ -95,6 +98,8 @@ class Trajectories:
         object.__setattr__(self, "episode_starts", _frozen(self.episode_starts))
         if self.next_observations is not None:
             object.__setattr__(self, "next_observations", _frozen(self.next_observations))
+        if self.trajectory_starts is not None:
+            object.__setattr__(self, "trajectory_starts", _frozen(self.trajectory_starts))
         extras = {key: _frozen(value) for key, value in self.extras.items()}
         object.__setattr__(self, "extras", MappingProxyType(extras))
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
@@ -219,6 +224,20 @@ class Trajectories:
         return np.repeat(np.arange(self.num_episodes), self.episode_lengths)
 
     @property
+    def recorded_trajectory_starts(self) -> np.ndarray:
+        """Boundaries of the trajectories as recorded, before any success split
+        (``episode_starts`` when nothing was split)."""
+        if self.trajectory_starts is None:
+            return self.episode_starts
+        return self.trajectory_starts
+
+    @property
+    def trajectory_ids(self) -> np.ndarray:
+        """The recorded trajectory of every step (episode ids when nothing was split)."""
+        starts = self.recorded_trajectory_starts
+        return np.repeat(np.arange(starts.size - 1), np.diff(starts))
+
+    @property
     def is_last(self) -> np.ndarray:
         """True on the last step of every episode."""
         flags = np.zeros(self.num_steps, dtype=bool)
@@ -294,4 +313,10 @@ class Trajectories:
         timeouts = self.timeouts & ~terminals
         cut = np.flatnonzero(steps[:-1]) + 1
         starts = np.union1d(self.episode_starts, cut).astype(np.int64)
-        return replace(self, terminals=terminals, timeouts=timeouts, episode_starts=starts)
+        return replace(
+            self,
+            terminals=terminals,
+            timeouts=timeouts,
+            episode_starts=starts,
+            trajectory_starts=self.recorded_trajectory_starts,
+        )
