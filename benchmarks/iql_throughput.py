@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from superb.baselines.iql import IQLConfig, _init_opt_states, _init_params, _train_chunk
+from superb.agents.iql import IQLConfig, _init_opt_states, _init_params, _train_chunk
 
 SHAPES: tuple[tuple[str, int, int], ...] = (("antmaze", 29, 8), ("pointmaze", 2, 2))
 PAPER_STEPS = 1_000_000

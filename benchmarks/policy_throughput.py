@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from superb.policy import PolicyConfig, _init_params, _optimizer, _train_epoch
+from superb.agents.rvs import PolicyConfig, _init_params, _optimizer, _train_epoch
 
 
 def _layer_shapes(in_dim: int, hidden: tuple[int, ...], act_dim: int) -> list[tuple[int, int]]:

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from superb.augment import paper_relabel_loop, relabel
+from superb.core.augment import paper_relabel_loop, relabel
 from superb.data import Trajectories
 
 

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from superb import qrn
-from superb.qrn import QRNConfig
+from superb.core.qrn import QRNConfig
 
 Shape = tuple[int, int]
 Product = tuple[int, ...]  # (m, k, n) or (batch, m, k, n)
@@ -170,7 +170,7 @@ class GemmTimer:
 
 
 def train_runner(setting: Setting) -> tuple[Callable[[], Any], int]:
-    """A compiled call of the real trainer's jitted epoch (``superb.qrn._train_epoch``) and
+    """A compiled call of the real trainer's jitted epoch (``superb.core.qrn._train_epoch``) and
     the member-samples it processes."""
     config = setting.config
     batch, steps = config.batch_size, setting.train_steps
@@ -220,7 +220,7 @@ def qrn_throughput(
 
 
 def propose_seconds(setting: Setting, seed: int = 0) -> dict[str, float]:
-    """Seconds for :func:`superb.qrn.propose_labels` on ``propose_states`` random states
+    """Seconds for :func:`superb.core.qrn.propose_labels` on ``propose_states`` random states
     (a randomly initialised paper-size model; the cost does not depend on the weights)."""
     config = setting.config
     rng = np.random.default_rng(seed)

@@ -32,7 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from screen_demo import load_rows, run_superb
 
-from superb.experiment import column_name, column_order
+from superb.pipeline.run import column_name, column_order
 
 SETTINGS: dict[str, list[str]] = {
     "default": [],

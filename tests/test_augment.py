@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from superb.augment import paper_relabel_loop, relabel
+from superb.core.augment import paper_relabel_loop, relabel
 from superb.data import Trajectories
 from superb.errors import SuperbError
-from superb.returns import return_to_go
+from superb.core.returns import return_to_go
 from tests.conftest import random_dataset
 
 

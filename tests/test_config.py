@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from superb.config import (
+from superb.pipeline.config import (
     PRESETS,
     SuperbConfig,
     apply_overrides,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superb.diagnostics import calibration, grid_distances, maze_true_values, value_of_steps
+from superb.envs.diagnostics import calibration, grid_distances, maze_true_values, value_of_steps
 
 # 0 = free, 1 = wall. Cells (i, j); a cell's centre is (x, y) = (2 j, 2 i), unit 2.
 MAZE = np.array(

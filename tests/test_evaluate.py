@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from superb.evaluate import TargetRule, evaluate_policy, summarize
+from superb.envs.evaluate import TargetRule, evaluate_policy, summarize
 
 
 class Corridor(gym.Env):
@@ -85,7 +85,7 @@ def test_clipped_static_targets_stay_feasible() -> None:
 def test_clipped_dynamic_targets_never_ask_for_more_than_the_best_return() -> None:
     """The return model puts every state near -1; + delta 5 asks for about +4, above the best
     feasible return 0 (what the quick preset's clip prevents), and - delta 50 for -51."""
-    from superb.qrn import QRNConfig, train_qrn
+    from superb.core.qrn import QRNConfig, train_qrn
 
     rng = np.random.default_rng(0)
     observations = rng.uniform(-1, 4, (512, 1)).astype(np.float32)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from superb.cli import main
+from superb.pipeline.cli import main
 from superb.data import Trajectories
 
 TINY = [
@@ -146,7 +146,7 @@ def test_resume_after_kill_matches_uninterrupted(
     killed = tmp_path / "killed"
     env = {**os.environ, "SUPERB_DATA": str(data_home)}
     process = subprocess.Popen(
-        [sys.executable, "-m", "superb.cli", *run_args(killed)],
+        [sys.executable, "-m", "superb.pipeline.cli", *run_args(killed)],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -172,11 +172,11 @@ def test_resume_after_kill_matches_uninterrupted(
 def test_augment_labels_equal_the_pipeline(
     data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from superb.augment import run_superb, stage_seed
-    from superb.config import apply_overrides, get_preset
-    from superb.data import registry
+    from superb.core.augment import run_superb, stage_seed
+    from superb.pipeline.config import apply_overrides, get_preset
+    from superb.envs import registry
     from superb.data.io import read_dataset
-    from superb.experiment import resolve_labels
+    from superb.pipeline.run import resolve_labels
 
     out = tmp_path / "augmented.npz"
     overrides = [a for a in TINY if a != "--set"]
@@ -212,7 +212,7 @@ def test_iql_column_uses_the_label_discount(
     """The quick preset's IQL follows the run's label discount (the registry's 0.997 for the
     point mazes, DESIGN.md section 4), is evaluated like the RvS columns and gets its own
     column in the table."""
-    from superb.baselines import load_iql
+    from superb.agents.iql import load_iql
 
     runs = tmp_path / "runs"
     args = run_args(runs)
@@ -239,9 +239,9 @@ def test_pbc_ranks_recorded_trajectories_by_their_first_monte_carlo_label() -> N
     top 30% (one of three) is A, all five of its steps, the part after the success included.
     Ranking the four fragments by summed reward would keep A's first fragment and C instead.
     """
-    from superb.augment import label_setup
-    from superb.experiment import trajectory_scores
-    from superb.policy import top_fraction_mask
+    from superb.core.augment import label_setup
+    from superb.pipeline.run import trajectory_scores
+    from superb.agents.rvs import top_fraction_mask
 
     rewards = np.array([-1, 0, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0], dtype=float)
     timeouts = np.zeros(12, dtype=bool)

@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from superb.cli import main
+from superb.pipeline.cli import main
 from superb.data import Trajectories
 from superb.data.io import read_dataset, write_dataset
 from superb.data.ogbench_npz import singletask_relabel

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superb.baselines import (
+from superb.agents.iql import (
     IQLConfig,
     act,
     iql_preset,
@@ -28,14 +28,14 @@ from superb.baselines import (
     train_iql_on,
     value,
 )
-from superb.baselines.iql import (
+from superb.agents.iql import (
     HISTORY_KEYS,
     expectile_loss,
     read_iql_metadata,
     sample_actions,
     with_run_discount,
 )
-from superb.checkpoint import save_checkpoint
+from superb.common.checkpoint import save_checkpoint
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
 

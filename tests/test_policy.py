@@ -16,9 +16,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from superb.checkpoint import load_checkpoint, save_checkpoint
+from superb.common.checkpoint import load_checkpoint, save_checkpoint
 from superb.errors import DataError, SuperbError
-from superb.policy import (
+from superb.agents.rvs import (
     PolicyConfig,
     act,
     load_policy,

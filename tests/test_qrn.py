@@ -1,4 +1,4 @@
-"""Tests for the ensemble quantile regression network (superb.qrn).
+"""Tests for the ensemble quantile regression network (superb.core.qrn).
 
 Oracles are independent of the code under test: python transcriptions of formulas,
 ``statistics.NormalDist`` for normal quantiles, bisection on a mixture CDF, numerical
@@ -16,10 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import superb.qrn as qrn
-from superb.checkpoint import load_checkpoint, save_checkpoint
+import superb.core.qrn as qrn
+from superb.common.checkpoint import load_checkpoint, save_checkpoint
 from superb.errors import DataError, SuperbError
-from superb.qrn import (
+from superb.core.qrn import (
     QRNConfig,
     QRNModel,
     aggregate_top_k,

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from superb.data import registry
+from superb.envs import registry
 from superb.errors import SuperbError
 
 

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superb.augment import (
+from superb.core.augment import (
     label_setup,
     monte_carlo_labels,
     policy_training_labels,
     run_superb,
 )
 from superb.data import Trajectories
-from superb.qrn import QRNConfig
+from superb.core.qrn import QRNConfig
 from superb.tabular import figure1_dataset, run_tabular_superb
 
 TINY_QRN = QRNConfig(members=2, hidden=(32, 32), num_quantiles=20, batch_size=64, epochs=150)

@@ -1,4 +1,4 @@
-"""Tests for evaluation target returns (superb.targets), against hand computations."""
+"""Tests for evaluation target returns (superb.core.targets), against hand computations."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from superb.errors import SuperbError
-from superb.qrn import QRNConfig, QRNModel
-from superb.targets import dynamic_targets, initial_static_targets, static_target_update
+from superb.core.qrn import QRNConfig, QRNModel
+from superb.core.targets import dynamic_targets, initial_static_targets, static_target_update
 
 
 def _constant_model() -> QRNModel:

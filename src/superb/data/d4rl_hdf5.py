@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from superb.atomic import atomic_path
+from superb.common.atomic import atomic_path
 from superb.data.trajectories import Trajectories
 from superb.errors import DataError
 

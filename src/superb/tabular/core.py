@@ -9,7 +9,7 @@ label every quantile is that label; with ``top_k = 1`` and fewer than ``2 Q`` la
 proposal is the state's largest label.
 
 Each iteration rebuilds V from the current labels, relabels every step with the backward
-induction of :func:`superb.augment.relabel`, and keeps only the newest labels. Episodes end in
+induction of :func:`superb.core.augment.relabel`, and keeps only the newest labels. Episodes end in
 terminal states (nothing follows their last step).
 """
 
@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from superb.augment import relabel
+from superb.core.augment import relabel
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
-from superb.returns import return_to_go
+from superb.core.returns import return_to_go
 
 __all__ = ["TabularDataset", "TabularResult", "empirical_top_quantile_mean", "run_tabular_superb"]
 

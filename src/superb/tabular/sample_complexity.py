@@ -120,7 +120,7 @@ def plot_rows(rows: list[SampleComplexityRow], path: str, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from superb.atomic import atomic_path
+    from superb.common.atomic import atomic_path
 
     sizes = sorted({r.transitions for r in rows})
 

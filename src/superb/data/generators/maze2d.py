@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from superb.data.generators._checks import require_choice, require_int, require_noise
-from superb.data.generators._maze_xml import discard_maze_xml
+from superb.data.generators.maze_env import discard_maze_xml
 from superb.data.generators.pointmaze import bfs_distances
 
 __all__ = [

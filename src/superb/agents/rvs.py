@@ -47,8 +47,8 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.checkpoint import load_kind, restore_arrays, save_checkpoint
-from superb.checks import is_int, is_real
+from superb.common.checkpoint import load_kind, restore_arrays, save_checkpoint
+from superb.common.checks import is_int, is_real
 from superb.errors import DataError, SuperbError
 
 __all__ = [

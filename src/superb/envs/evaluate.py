@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from superb.errors import SuperbError
-from superb.returns import transform_rewards
+from superb.core.returns import transform_rewards
 
 __all__ = ["EpisodeResults", "TargetRule", "evaluate_policy", "summarize"]
 
@@ -62,7 +62,7 @@ class TargetRule:
         if self.kind == "none" or targets is None:
             return None
         if self.kind == "static":
-            from superb.targets import static_target_update
+            from superb.core.targets import static_target_update
 
             return self._clip(
                 static_target_update(
@@ -72,7 +72,7 @@ class TargetRule:
         return self._dynamic(observations)
 
     def _dynamic(self, observations: np.ndarray) -> np.ndarray:
-        from superb.targets import dynamic_targets
+        from superb.core.targets import dynamic_targets
 
         return self._clip(
             dynamic_targets(

@@ -36,9 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from superb.atomic import atomic_path, write_text
-from superb.augment import label_setup, run_superb, stage_seed
-from superb.config import SuperbConfig, config_from_dict, config_to_dict
+from superb.common.atomic import atomic_path, write_text
+from superb.core.augment import label_setup, run_superb, stage_seed
+from superb.pipeline.config import SuperbConfig, config_from_dict, config_to_dict
 from superb.errors import SuperbError
 
 __all__ = ["METHODS", "RunPlan", "column_name", "columns", "run_experiment"]
@@ -177,7 +177,7 @@ def configured_superb(
     seed: int,
     **options: Any,
 ) -> Any:
-    """:func:`superb.augment.run_superb` with a config's QRN and proposal settings, seeded from
+    """:func:`superb.core.augment.run_superb` with a config's QRN and proposal settings, seeded from
     the run's seed the same way in ``superb run`` and ``superb augment``."""
     return run_superb(
         data,
@@ -194,7 +194,7 @@ def configured_superb(
 
 def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
     """Labels and QRNs for iterations 0..N (reusing saved QRNs on resume)."""
-    from superb.qrn import load_qrn, save_qrn
+    from superb.core.qrn import load_qrn, save_qrn
 
     folder = _seed_dir(ctx, seed)
     cfg = ctx.config
@@ -231,8 +231,8 @@ def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
 def _add_diagnostics(ctx: Context, result: Any) -> None:
     """Per iteration: calibration against the maze's true values, and the return model's
     estimate (the dynamic target before delta) at the task's start state."""
-    from superb.diagnostics import calibration
-    from superb.qrn import propose_labels
+    from superb.envs.diagnostics import calibration
+    from superb.core.qrn import propose_labels
 
     if ctx.truth is None:
         return
@@ -263,7 +263,7 @@ def trajectory_scores(data: Any, setup: Any) -> tuple[np.ndarray, np.ndarray]:
     whole trajectories by discounted return. Summing rewards per episode instead would rank
     the fragments a success split leaves: short timeout tails and one-step goal pieces.
     """
-    from superb.augment import monte_carlo_labels
+    from superb.core.augment import monte_carlo_labels
 
     labels = monte_carlo_labels(data, setup)
     starts = data.recorded_trajectory_starts[:-1]
@@ -271,8 +271,8 @@ def trajectory_scores(data: Any, setup: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _evaluator(ctx: Context, seed: int) -> Callable[..., dict[str, float]] | None:
-    from superb.data import registry
-    from superb.evaluate import evaluate_policy, summarize
+    from superb.envs import registry
+    from superb.envs.evaluate import evaluate_policy, summarize
 
     spec = ctx.spec
     if spec is None or spec.env is None:
@@ -295,7 +295,7 @@ def _evaluator(ctx: Context, seed: int) -> Callable[..., dict[str, float]] | Non
 
 
 def _target_rule(ctx: Context, model: Any, labels: np.ndarray | None) -> Any:
-    from superb.evaluate import TargetRule
+    from superb.envs.evaluate import TargetRule
 
     cfg = ctx.config.targets
     bounds = {"low": ctx.setup.floor, "high": ctx.setup.ceiling} if cfg.clip else {}
@@ -322,8 +322,8 @@ def _policy_stage(
     ctx: Context, seed: int, column: str, labels: np.ndarray | None, target_model: Any
 ) -> dict[str, Any]:
     """Train one column's policy with periodic evaluation; its record of evaluations."""
-    from superb.evaluate import TargetRule
-    from superb.policy import act, sample_actions, save_policy, train_policy
+    from superb.envs.evaluate import TargetRule
+    from superb.agents.rvs import act, sample_actions, save_policy, train_policy
 
     folder = _seed_dir(ctx, seed)
     done = folder / f"{column}.json"
@@ -416,10 +416,10 @@ def _column_record(
 
 
 def _iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
-    from superb.baselines.iql import act as iql_act
-    from superb.baselines.iql import sample_actions as iql_sample
-    from superb.baselines.iql import save_iql, train_iql_on, with_run_discount
-    from superb.evaluate import TargetRule
+    from superb.agents.iql import act as iql_act
+    from superb.agents.iql import sample_actions as iql_sample
+    from superb.agents.iql import save_iql, train_iql_on, with_run_discount
+    from superb.envs.evaluate import TargetRule
 
     folder = _seed_dir(ctx, seed)
     done = folder / "iql.json"
@@ -503,7 +503,7 @@ def run_experiment(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Run (or resume) every seed and column of ``plan`` in ``run_dir``; the results."""
-    from superb.data import registry
+    from superb.envs import registry
 
     start = time.perf_counter()
     save_run_config(run_dir, plan, config)
@@ -511,7 +511,7 @@ def run_experiment(
         plan.dataset, size=plan.data_size, seed=plan.data_seed, progress=progress
     )
     setup = resolve_labels(config, spec, data)
-    from superb.diagnostics import task_true_values
+    from superb.envs.diagnostics import task_true_values
 
     truth = task_true_values(data, spec, setup.gamma) if spec is not None else None
     metrics = MetricsLog(run_dir)
@@ -557,7 +557,7 @@ def run_experiment(
         "wall_seconds": time.perf_counter() - start,
     }
     write_text(run_dir / "results.json", json.dumps(results, indent=1, sort_keys=True))
-    from superb.report import diagnostics_table, results_table
+    from superb.pipeline.report import diagnostics_table, results_table
 
     diagnostics = diagnostics_table(results)
     text = results_table([results]) + ("\n\n" + diagnostics if diagnostics else "")

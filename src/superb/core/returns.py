@@ -1,7 +1,7 @@
 """Return-to-go labels, reward transforms and label clipping.
 
 All computations run over the whole flat dataset at once with one compiled reverse scan
-(:func:`backward_induction`), which the SUPERB relabelling in :mod:`superb.augment` shares:
+(:func:`backward_induction`), which the SUPERB relabelling in :mod:`superb.core.augment` shares:
 a Monte-Carlo return-to-go is the same recursion with no proposals.
 
 End of an episode. A *terminal* last step is followed by nothing: its return is its reward.

@@ -43,8 +43,8 @@ import numpy as np
 import optax
 from flax import struct
 
-from superb.checkpoint import checked_float32, load_kind, save_checkpoint
-from superb.checks import is_finite_real, is_int
+from superb.common.checkpoint import checked_float32, load_kind, save_checkpoint
+from superb.common.checks import is_finite_real, is_int
 from superb.errors import DataError, SuperbError
 
 __all__ = [

@@ -30,7 +30,7 @@ import numpy as np
 
 from superb.data import Trajectories
 from superb.errors import SuperbError
-from superb.returns import (
+from superb.core.returns import (
     backward_induction,
     check_gamma,
     floor_value,
@@ -221,14 +221,14 @@ def run_superb(
     """Algorithm 1: ``iterations`` rounds of (fresh QRN on the current labels, propose a
     label for every successor state, relabel, keep only the newest labels).
 
-    ``qrn_config`` is a :class:`superb.qrn.QRNConfig`; with ``clip_targets`` its targets and
+    ``qrn_config`` is a :class:`superb.core.qrn.QRNConfig`; with ``clip_targets`` its targets and
     its proposals are clipped to ``[setup.floor, setup.ceiling]``. With ``train_final_model``
     one more QRN is trained on the last labels (for target selection), so ``models`` has
     ``iterations + 1`` entries; otherwise ``iterations``. ``load_model(n)`` and
     ``save_model(n, model)`` let a caller checkpoint the QRNs: a loaded model replaces training
     (labels follow from models exactly, so a resumed run gives the same labels).
     """
-    from superb.qrn import propose_labels, train_qrn
+    from superb.core.qrn import propose_labels, train_qrn
 
     if iterations < 0:
         raise SuperbError(f"iterations must be >= 0, got {iterations}")

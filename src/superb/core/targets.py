@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from superb.checks import is_finite_real
+from superb.common.checks import is_finite_real
 from superb.errors import SuperbError
-from superb.qrn import QRNModel, propose_labels
+from superb.core.qrn import QRNModel, propose_labels
 
 __all__ = ["dynamic_targets", "initial_static_targets", "static_target_update"]
 

@@ -12,7 +12,7 @@ import typer
 
 from superb.data import Trajectories
 from superb.errors import SuperbError
-from superb.tables import markdown_table
+from superb.common.tables import markdown_table
 from superb.tabular.core import TabularDataset, TabularResult
 
 app = typer.Typer(
@@ -209,7 +209,7 @@ def toy_samples(
     import dataclasses
     import io
 
-    from superb.atomic import write_text
+    from superb.common.atomic import write_text
     from superb.tabular.sample_complexity import plot_rows, run_experiment
 
     if max_episodes < 1 or seeds < 1:
@@ -291,7 +291,7 @@ Seed = Annotated[int, typer.Option(help="Seed of a generated dataset.")]
 @data_app.command("list")
 def data_list() -> None:
     """Every dataset name this project generates, and whether it is cached here."""
-    from superb.data import registry
+    from superb.envs import registry
 
     rows = []
     for name in registry.dataset_names():
@@ -314,7 +314,7 @@ def data_make(name: str, size: Size = None, seed: Seed = 0) -> None:
     """Generate a dataset into the cache (reused when the same name, size and seed exist)."""
     import time
 
-    from superb.data import registry
+    from superb.envs import registry
 
     spec = registry.resolve(name)
     size = size or spec.default_size
@@ -393,7 +393,7 @@ def data_info(
     name_or_path: str, size: Size = None, seed: Seed = 0, as_json: JsonFlag = False
 ) -> None:
     """Episodes, transitions, returns, reward sparsity and boundary repairs of a dataset."""
-    from superb.data import registry
+    from superb.envs import registry
 
     data, _ = registry.load(name_or_path, size=size, seed=seed, progress=not as_json)
     rows = _dataset_summary(data)
@@ -413,7 +413,7 @@ def data_convert(
     seed: Seed = 0,
 ) -> None:
     """Convert between D4RL HDF5, OGBench npz and Minari (written atomically)."""
-    from superb.data import registry
+    from superb.envs import registry
     from superb.data.io import write_dataset
 
     data, _ = registry.load(source, size=size, seed=seed)
@@ -522,9 +522,9 @@ def run(
     """The main job: labels, policies and evaluation for every method and seed."""
     import time
 
-    from superb.config import apply_overrides, config_from_dict, config_to_dict, get_preset
-    from superb.experiment import RunPlan, load_run_config, new_run_dir, run_experiment
-    from superb.report import diagnostics_table, plot_all, results_table
+    from superb.pipeline.config import apply_overrides, config_from_dict, config_to_dict, get_preset
+    from superb.pipeline.run import RunPlan, load_run_config, new_run_dir, run_experiment
+    from superb.pipeline.report import diagnostics_table, plot_all, results_table
 
     _setup_logging(quiet, log_level)
     start = time.perf_counter()
@@ -580,7 +580,7 @@ def report(
     out: Annotated[Path | None, typer.Option(help="Folder for the plots.")] = None,
 ) -> None:
     """A Table-1 style Markdown table over runs, and the plots as PNG."""
-    from superb.report import diagnostics_table, load_results, plot_all, results_table
+    from superb.pipeline.report import diagnostics_table, load_results, plot_all, results_table
 
     results = [load_results(d) for d in run_dirs]
     typer.echo(results_table(results))
@@ -610,7 +610,7 @@ def augment(
     ``monte_carlo_returns`` per step, and the config as metadata, so that any
     return-conditioned agent (Decision Transformer and the like) can train on them.
     """
-    from superb.augment_tool import augment_dataset
+    from superb.pipeline.augment_tool import augment_dataset
 
     summary = augment_dataset(
         source,

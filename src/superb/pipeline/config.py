@@ -1,9 +1,9 @@
 """Frozen configs for every stage, the named presets, overrides and JSON round trips.
 
 A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and relabelling),
-``qrn`` (:class:`superb.qrn.QRNConfig`), ``augment`` (the SUPERB loop), ``policy``
-(:class:`superb.policy.PolicyConfig`), ``targets`` (evaluation targets) and ``iql``
-(:class:`superb.baselines.IQLConfig`, the value-based baseline column). Presets:
+``qrn`` (:class:`superb.core.qrn.QRNConfig`), ``augment`` (the SUPERB loop), ``policy``
+(:class:`superb.agents.rvs.PolicyConfig`), ``targets`` (evaluation targets) and ``iql``
+(:class:`superb.agents.iql.IQLConfig`, the value-based baseline column). Presets:
 
 ``paper-antmaze``
     Appendix B with the AntMaze values: r - 1 rewards, gamma 0.997, the paper's end-of-episode
@@ -18,7 +18,7 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     transform and discount (0.997 for the point mazes); proposals average the top 2 of 20
     quantiles, targets are the top quantile + 20 clipped to the feasible returns, and every
     policy samples its actions (all measured in experiments/README.md). The IQL column runs
-    200k updates at the labels' discount (:func:`superb.baselines.iql_preset`).
+    200k updates at the labels' discount (:func:`superb.agents.iql.iql_preset`).
 
 Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
 """
@@ -32,12 +32,12 @@ import typing
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from superb.augment import END_RULES
-from superb.baselines.iql import IQLConfig, iql_preset
+from superb.core.augment import END_RULES
+from superb.agents.iql import IQLConfig, iql_preset
 from superb.errors import SuperbError
-from superb.policy import PolicyConfig
-from superb.qrn import AGGREGATES, QRNConfig
-from superb.returns import REWARD_TRANSFORMS
+from superb.agents.rvs import PolicyConfig
+from superb.core.qrn import AGGREGATES, QRNConfig
+from superb.core.returns import REWARD_TRANSFORMS
 
 __all__ = [
     "PRESETS",

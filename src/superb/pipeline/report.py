@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from superb.atomic import atomic_path
+from superb.common.atomic import atomic_path
 from superb.errors import SuperbError
-from superb.tables import markdown_table
+from superb.common.tables import markdown_table
 
 __all__ = ["load_results", "plot_all", "results_table"]
 
@@ -33,7 +33,7 @@ def load_results(run_dir: str | Path) -> dict[str, Any]:
 
 
 def _column_name(column: str) -> str:
-    from superb.experiment import column_name
+    from superb.pipeline.run import column_name
 
     return column_name(column)
 
@@ -42,7 +42,7 @@ def _all_columns(results: list[dict[str, Any]]) -> list[str]:
     seen: list[str] = []
     for result in results:
         seen += [c for c in result["columns"] if c not in seen]
-    from superb.experiment import column_order
+    from superb.pipeline.run import column_order
 
     return sorted(seen, key=column_order)
 
@@ -244,7 +244,7 @@ def plot_calibration(run_dir: Path, path: Path, seed: int, max_points: int = 20_
     fig, axes = plt.subplots(
         1, len(labels), figsize=(3.2 * len(labels), 3.4), squeeze=False, sharey=True
     )
-    from superb.diagnostics import calibration
+    from superb.envs.diagnostics import calibration
 
     for n, (ax, lab) in enumerate(zip(axes[0], labels, strict=True)):
         stats = calibration(lab, truth)  # the same numbers as the diagnostics table

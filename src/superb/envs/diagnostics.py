@@ -113,7 +113,7 @@ def task_true_values(
     """For a single-task OGBench maze: the true value of every dataset state, the task's start
     position and its true value; None for other datasets. The maximum speed is the data's
     largest step."""
-    from superb.data import registry
+    from superb.envs import registry
 
     if getattr(spec, "task", None) is None or getattr(spec, "env", None) is None:
         return None

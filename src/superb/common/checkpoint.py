@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from flax import serialization
 
-from superb.atomic import write_bytes
+from superb.common.atomic import write_bytes
 from superb.errors import DataError
 
 __all__ = ["checked_float32", "load_checkpoint", "load_kind", "restore_arrays", "save_checkpoint"]

@@ -28,7 +28,7 @@ end the task, so a timeout bootstraps from its successor. :func:`train_iql_on` b
 successors with :meth:`Trajectories.successor_observations` (a timeout without stored
 ``next_observations`` then bootstraps from its own state, the best stand-in available).
 Rewards are used as given: the caller applies AntMaze's ``r - 1``
-(:func:`superb.returns.transform_rewards`) or locomotion's return-range scaling.
+(:func:`superb.core.returns.transform_rewards`) or locomotion's return-range scaling.
 
 Choices, with the original's settings unless stated:
 
@@ -41,7 +41,7 @@ Choices, with the original's settings unless stated:
   not squashed, exactly the original's ``NormalTanhPolicy(tanh_squash_distribution=False)``.
   This is kept because this module is a *baseline*: its numbers should be those of IQL as
   published, and the tanh keeps the deterministic action inside the action box without
-  depending on the clip. (The RvS policy, :mod:`superb.policy`, uses a linear mean for the
+  depending on the clip. (The RvS policy, :mod:`superb.agents.rvs`, uses a linear mean for the
   reason given there; ``tanh_mean=False`` gives that variant here.) Dropout is not
   implemented (the original uses none for AntMaze and locomotion).
 - Optimisers: Adam at ``learning_rate = 3e-4`` for all three networks; the actor's rate
@@ -86,8 +86,8 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.checkpoint import load_kind, restore_arrays, save_checkpoint
-from superb.checks import is_int, is_real
+from superb.common.checkpoint import load_kind, restore_arrays, save_checkpoint
+from superb.common.checks import is_int, is_real
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from superb.data.generators._maze_xml import discard_maze_xml
+from superb.data.generators.maze_env import discard_maze_xml
 from superb.data.trajectories import Trajectories
 from superb.errors import DataError, SuperbError
 
@@ -244,7 +244,7 @@ def cache_path(spec: DatasetSpec, size: int, seed: int) -> Path:
 
 def _write_raw(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Save a generator's raw arrays atomically, in OGBench npz or D4RL HDF5 layout."""
-    from superb.atomic import atomic_path
+    from superb.common.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         if path.suffix == ".npz":
