@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from superb.core.augment import paper_relabel_loop, relabel
+from superb.core.returns import return_to_go
 from superb.data import Trajectories
 from superb.errors import SuperbError
-from superb.core.returns import return_to_go
 from tests.conftest import random_dataset
 
 

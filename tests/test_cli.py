@@ -144,8 +144,8 @@ def test_missing_file_and_real_process(tmp_path: Path) -> None:
 
 
 def test_seeds_accept_a_start() -> None:
-    from superb.pipeline.cli import parse_seeds
     from superb.errors import SuperbError
+    from superb.pipeline.cli import parse_seeds
 
     assert parse_seeds("3") == (0, 1, 2)
     assert parse_seeds("3:6") == (3, 4, 5)

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from superb.errors import SuperbError
 from superb.pipeline.config import (
     PRESETS,
     SuperbConfig,
@@ -14,7 +15,6 @@ from superb.pipeline.config import (
     config_to_dict,
     get_preset,
 )
-from superb.errors import SuperbError
 
 
 def test_paper_antmaze_values() -> None:

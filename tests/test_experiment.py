@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from superb.pipeline.cli import main
 from superb.data import Trajectories
+from superb.pipeline.cli import main
 
 TINY = [
     "--set",
@@ -173,9 +173,9 @@ def test_augment_labels_equal_the_pipeline(
     data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from superb.core.augment import run_superb, stage_seed
-    from superb.pipeline.config import apply_overrides, get_preset
-    from superb.envs import registry
     from superb.data.io import read_dataset
+    from superb.envs import registry
+    from superb.pipeline.config import apply_overrides, get_preset
     from superb.pipeline.run import resolve_labels
 
     out = tmp_path / "augmented.npz"
@@ -239,9 +239,9 @@ def test_pbc_ranks_recorded_trajectories_by_their_first_monte_carlo_label() -> N
     top 30% (one of three) is A, all five of its steps, the part after the success included.
     Ranking the four fragments by summed reward would keep A's first fragment and C instead.
     """
+    from superb.agents.rvs import top_fraction_mask
     from superb.core.augment import label_setup
     from superb.pipeline.run import trajectory_scores
-    from superb.agents.rvs import top_fraction_mask
 
     rewards = np.array([-1, 0, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0], dtype=float)
     timeouts = np.zeros(12, dtype=bool)

@@ -18,21 +18,19 @@ import numpy as np
 import pytest
 
 from superb.agents.iql import (
+    HISTORY_KEYS,
     IQLConfig,
     act,
+    expectile_loss,
     iql_preset,
     load_iql,
     q_value,
+    read_iql_metadata,
+    sample_actions,
     save_iql,
     train_iql,
     train_iql_on,
     value,
-)
-from superb.agents.iql import (
-    HISTORY_KEYS,
-    expectile_loss,
-    read_iql_metadata,
-    sample_actions,
     with_run_discount,
 )
 from superb.common.checkpoint import save_checkpoint

@@ -16,8 +16,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from superb.common.checkpoint import load_checkpoint, save_checkpoint
-from superb.errors import DataError, SuperbError
 from superb.agents.rvs import (
     PolicyConfig,
     act,
@@ -30,6 +28,8 @@ from superb.agents.rvs import (
     top_fraction_mask,
     train_policy,
 )
+from superb.common.checkpoint import load_checkpoint, save_checkpoint
+from superb.errors import DataError, SuperbError
 
 N = 4000
 OBS_DIM = 3

@@ -18,7 +18,6 @@ import pytest
 
 import superb.core.qrn as qrn
 from superb.common.checkpoint import load_checkpoint, save_checkpoint
-from superb.errors import DataError, SuperbError
 from superb.core.qrn import (
     QRNConfig,
     QRNModel,
@@ -32,6 +31,7 @@ from superb.core.qrn import (
     save_qrn,
     train_qrn,
 )
+from superb.errors import DataError, SuperbError
 
 TINY = QRNConfig(members=2, hidden=(32, 32), num_quantiles=8, batch_size=64, epochs=2)
 

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from superb.core.returns import clip_labels, floor_value, return_to_go, transform_rewards
 from superb.data import Trajectories
 from superb.errors import SuperbError
-from superb.core.returns import clip_labels, floor_value, return_to_go, transform_rewards
 from tests.conftest import random_dataset
 
 

@@ -11,8 +11,8 @@ from superb.core.augment import (
     policy_training_labels,
     run_superb,
 )
-from superb.data import Trajectories
 from superb.core.qrn import QRNConfig
+from superb.data import Trajectories
 from superb.tabular import figure1_dataset, run_tabular_superb
 
 TINY_QRN = QRNConfig(members=2, hidden=(32, 32), num_quantiles=20, batch_size=64, epochs=150)

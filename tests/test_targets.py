@@ -8,9 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from superb.errors import SuperbError
 from superb.core.qrn import QRNConfig, QRNModel
 from superb.core.targets import dynamic_targets, initial_static_targets, static_target_update
+from superb.errors import SuperbError
 
 
 def _constant_model() -> QRNModel:

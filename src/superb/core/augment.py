@@ -28,8 +28,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from superb.data import Trajectories
-from superb.errors import SuperbError
 from superb.core.returns import (
     backward_induction,
     check_gamma,
@@ -37,6 +35,8 @@ from superb.core.returns import (
     return_to_go,
     transform_rewards,
 )
+from superb.data import Trajectories
+from superb.errors import SuperbError
 
 __all__ = [
     "END_RULES",

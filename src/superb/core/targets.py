@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from superb.common.checks import is_finite_real
-from superb.errors import SuperbError
 from superb.core.qrn import QRNModel, propose_labels
+from superb.errors import SuperbError
 
 __all__ = ["dynamic_targets", "initial_static_targets", "static_target_update"]
 

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from superb.errors import SuperbError
 from superb.core.returns import transform_rewards
+from superb.errors import SuperbError
 
 __all__ = ["EpisodeResults", "TargetRule", "evaluate_policy", "summarize"]
 

@@ -32,9 +32,9 @@ def augment_dataset(
     and the config used as metadata. Labels are in the transformed-reward scale the config
     names (e.g. ``r - 1``), discounted by its gamma.
     """
-    from superb.pipeline.config import apply_overrides, config_to_dict, get_preset
-    from superb.envs import registry
     from superb.data.io import write_dataset
+    from superb.envs import registry
+    from superb.pipeline.config import apply_overrides, config_to_dict, get_preset
     from superb.pipeline.run import configured_superb, resolve_labels
 
     if iterations < 1:

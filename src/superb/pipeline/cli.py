@@ -10,9 +10,9 @@ from typing import Annotated
 import numpy as np
 import typer
 
+from superb.common.tables import markdown_table
 from superb.data import Trajectories
 from superb.errors import SuperbError
-from superb.common.tables import markdown_table
 from superb.tabular.core import TabularDataset, TabularResult
 
 app = typer.Typer(
@@ -413,8 +413,8 @@ def data_convert(
     seed: Seed = 0,
 ) -> None:
     """Convert between D4RL HDF5, OGBench npz and Minari (written atomically)."""
-    from superb.envs import registry
     from superb.data.io import write_dataset
+    from superb.envs import registry
 
     data, _ = registry.load(source, size=size, seed=seed)
     fmt = write_dataset(target, data)
@@ -523,8 +523,8 @@ def run(
     import time
 
     from superb.pipeline.config import apply_overrides, config_from_dict, config_to_dict, get_preset
-    from superb.pipeline.run import RunPlan, load_run_config, new_run_dir, run_experiment
     from superb.pipeline.report import diagnostics_table, plot_all, results_table
+    from superb.pipeline.run import RunPlan, load_run_config, new_run_dir, run_experiment
 
     _setup_logging(quiet, log_level)
     start = time.perf_counter()

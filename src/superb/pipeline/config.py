@@ -32,12 +32,12 @@ import typing
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from superb.core.augment import END_RULES
 from superb.agents.iql import IQLConfig, iql_preset
-from superb.errors import SuperbError
 from superb.agents.rvs import PolicyConfig
+from superb.core.augment import END_RULES
 from superb.core.qrn import AGGREGATES, QRNConfig
 from superb.core.returns import REWARD_TRANSFORMS
+from superb.errors import SuperbError
 
 __all__ = [
     "PRESETS",

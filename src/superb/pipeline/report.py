@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from superb.common.atomic import atomic_path
-from superb.errors import SuperbError
 from superb.common.tables import markdown_table
+from superb.errors import SuperbError
 
 __all__ = ["load_results", "plot_all", "results_table"]
 

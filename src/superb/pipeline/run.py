@@ -38,8 +38,8 @@ import numpy as np
 
 from superb.common.atomic import atomic_path, write_text
 from superb.core.augment import label_setup, run_superb, stage_seed
-from superb.pipeline.config import SuperbConfig, config_from_dict, config_to_dict
 from superb.errors import SuperbError
+from superb.pipeline.config import SuperbConfig, config_from_dict, config_to_dict
 
 __all__ = ["METHODS", "RunPlan", "column_name", "columns", "run_experiment"]
 
@@ -231,8 +231,8 @@ def _superb_stage(ctx: Context, seed: int, iterations: int) -> Any:
 def _add_diagnostics(ctx: Context, result: Any) -> None:
     """Per iteration: calibration against the maze's true values, and the return model's
     estimate (the dynamic target before delta) at the task's start state."""
-    from superb.envs.diagnostics import calibration
     from superb.core.qrn import propose_labels
+    from superb.envs.diagnostics import calibration
 
     if ctx.truth is None:
         return
@@ -322,8 +322,8 @@ def _policy_stage(
     ctx: Context, seed: int, column: str, labels: np.ndarray | None, target_model: Any
 ) -> dict[str, Any]:
     """Train one column's policy with periodic evaluation; its record of evaluations."""
-    from superb.envs.evaluate import TargetRule
     from superb.agents.rvs import act, sample_actions, save_policy, train_policy
+    from superb.envs.evaluate import TargetRule
 
     folder = _seed_dir(ctx, seed)
     done = folder / f"{column}.json"

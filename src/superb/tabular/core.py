@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from superb.core.augment import relabel
+from superb.core.returns import return_to_go
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
-from superb.core.returns import return_to_go
 
 __all__ = ["TabularDataset", "TabularResult", "empirical_top_quantile_mean", "run_tabular_superb"]
 
