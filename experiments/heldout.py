@@ -47,7 +47,7 @@ def run_job(task: str, data_seed: int, train_seed: int, out: Path, episodes: int
         "--data-size", str(DATA_SIZE), "--episodes", str(episodes),
     ]  # fmt: skip
     run_dir, wall = run_superb(run_args, out / "runs" / key, out, f"heldout {key}")
-    row: dict[str, Any] = summarize("quick", task, data_seed, run_dir, wall)
+    row: dict[str, Any] = summarize("default", task, data_seed, run_dir, wall)
     row["key"] = key
     return row
 

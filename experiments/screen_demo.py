@@ -156,6 +156,9 @@ START_RADIUS = 2.0
 
 
 def superb_exe() -> str:
+    """``$SUPERB_EXE``, else the ``superb`` beside this Python, else the one on the PATH."""
+    if os.environ.get("SUPERB_EXE"):
+        return os.environ["SUPERB_EXE"]
     local = Path(sys.executable).with_name("superb")
     return str(local) if local.exists() else (shutil.which("superb") or "superb")
 
