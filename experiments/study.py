@@ -32,7 +32,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from screen_demo import load_rows, run_superb
 
-from superb.pipeline.run import column_name, column_order
+from superb.pipeline.columns import Column
+
+
+def column_name(key: str) -> str:
+    return Column.parse(key).name
+
+
+def column_order(key: str) -> tuple[int, int, int]:
+    return Column.parse(key).order
+
 
 SETTINGS: dict[str, list[str]] = {
     "default": [],

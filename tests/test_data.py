@@ -152,6 +152,49 @@ BAD_CASES = [
         _case(next_observations=np.zeros((6, 3))),
         "field 'next_observations': has per-step shape (3,), expected (2,)",
     ),
+    (
+        "rank-3 observations",
+        _case(observations=np.zeros((6, 2, 2))),
+        "field 'observations': must have rank 2 (steps, features), found shape (6, 2, 2): "
+        "flatten image/array observations first",
+    ),
+    (
+        "rank-3 next_observations",
+        _case(next_observations=np.zeros((6, 2, 1))),
+        "field 'next_observations': must have rank 2 (steps, features), found shape (6, 2, 1): "
+        "flatten image/array observations first",
+    ),
+    (
+        "no observation features",
+        _case(observations=np.zeros((6, 0))),
+        "field 'observations': has no features (shape (6, 0))",
+    ),
+    (
+        "no action columns",
+        _case(actions=np.zeros((6, 0))),
+        "field 'actions': has no features (shape (6, 0))",
+    ),
+    (
+        "reward beyond float32",
+        _case(rewards=np.array([0, 1, 2, -1e39, 4, 5.0])),
+        "field 'rewards': has -1e+39 at step 3, beyond the float32 range "
+        "(magnitude at most 3.40282e+38)",
+    ),
+    (
+        "observation beyond float32",
+        _case(observations=np.array([[0, 0]] * 5 + [[0, 9.9e301]])),
+        "field 'observations': has 9.9e+301 at step 5, beyond the float32 range",
+    ),
+    (
+        "action beyond float32",
+        _case(actions=np.array([0, 1e300, 0, 0, 0, 0.0])),
+        "field 'actions': has 1e+300 at step 1, beyond the float32 range",
+    ),
+    (
+        "next_observation beyond float32",
+        _case(next_observations=np.array([[0, 0]] * 2 + [[-5e38, 0]] * 4)),
+        "field 'next_observations': has -5e+38 at step 2, beyond the float32 range",
+    ),
 ]
 
 
@@ -177,3 +220,18 @@ def test_flag_inside_episode() -> None:
 def test_error_names_source() -> None:
     error = DataError("rewards", "contains nan at step 2").with_source("data/x.hdf5")
     assert str(error) == "data/x.hdf5: field 'rewards': contains nan at step 2"
+
+
+def test_float32_extremes_are_accepted() -> None:
+    """The float32 range itself is fine, in float64 and float32 arrays alike."""
+    top = float(np.finfo(np.float32).max)
+    data = Trajectories.from_arrays(**_case(rewards=np.array([top, -top, 0, 0, 0, 0])))
+    assert data.rewards[0] == top
+    Trajectories.from_arrays(**_case(rewards=np.full(6, top, dtype=np.float32)))
+
+
+def test_with_rewards_records_that_the_data_has_rewards() -> None:
+    data = Trajectories.from_arrays(**_arrays(), metadata={"has_rewards": False})
+    assert data.with_rewards(np.ones(6)).metadata["has_rewards"] is True
+    with pytest.raises(DataError, match="field 'rewards': has 1e\\+39 at step 0, beyond"):
+        data.with_rewards(np.array([1e39, 0, 0, 0, 0, 0]))

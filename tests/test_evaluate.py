@@ -6,7 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from superb.envs.evaluate import TargetRule, evaluate_policy, summarize
+from superb.core.targets import TargetRule
+from superb.envs.evaluate import evaluate_policy, summarize
 
 
 class Corridor(gym.Env):
@@ -40,7 +41,7 @@ def test_lockstep_outcomes_and_static_targets() -> None:
         return speeds
 
     rule = TargetRule("static", value=-2.0, gamma=0.5, reward_transform="identity")
-    results = evaluate_policy(policy, rule, Corridor, 3, seed=10)
+    results = evaluate_policy(policy, rule, lambda seed: Corridor(), 3, seed=10)
     np.testing.assert_array_equal(results.lengths, [3, 6, 6])
     np.testing.assert_array_equal(results.successes, [True, True, False])
     np.testing.assert_array_equal(results.returns, [-2.0, -5.0, -6.0])
@@ -49,7 +50,7 @@ def test_lockstep_outcomes_and_static_targets() -> None:
     # static rule: g <- (g - r) / gamma with r = -1 (-2 is its fixed point at gamma 0.5)
     rule = TargetRule("static", value=1.0, gamma=0.5, reward_transform="identity")
     seen_targets.clear()
-    evaluate_policy(policy, rule, Corridor, 3, seed=10)
+    evaluate_policy(policy, rule, lambda seed: Corridor(), 3, seed=10)
     np.testing.assert_allclose(seen_targets[0], [1.0, 1.0, 1.0])
     np.testing.assert_allclose(seen_targets[1], [4.0, 4.0, 4.0])  # (1 + 1) / 0.5
     np.testing.assert_allclose(seen_targets[2], [10.0, 10.0, 10.0])
@@ -65,7 +66,7 @@ def test_bc_gets_no_targets() -> None:
         assert targets is None
         return np.ones((len(obs), 1))
 
-    results = evaluate_policy(policy, TargetRule("none"), Corridor, 2)
+    results = evaluate_policy(policy, TargetRule("none"), lambda seed: Corridor(), 2)
     assert results.successes.all() and np.isnan(results.start_targets).all()
 
 
@@ -78,7 +79,7 @@ def test_clipped_static_targets_stay_feasible() -> None:
 
     # -1 rewards push (g - r) / gamma upwards; clipped at the best feasible return 0
     rule = TargetRule("static", value=-1.0, gamma=0.5, low=-10.0, high=0.0)
-    evaluate_policy(policy, rule, Corridor, 1)
+    evaluate_policy(policy, rule, lambda seed: Corridor(), 1)
     np.testing.assert_array_equal([t[0] for t in seen], [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
@@ -102,7 +103,7 @@ def test_clipped_dynamic_targets_never_ask_for_more_than_the_best_return() -> No
         for bounds, expect_clipped in (({}, False), ({"low": -10.0, "high": 0.0}, True)):
             seen.clear()
             rule = TargetRule("dynamic", model=model, delta=delta, top_k=1, **bounds)
-            evaluate_policy(policy, rule, Corridor, 2)
+            evaluate_policy(policy, rule, lambda seed: Corridor(), 2)
             values = np.concatenate(seen)
             if expect_clipped:
                 np.testing.assert_array_equal(values, clipped)

@@ -109,13 +109,35 @@ def test_run_writes_everything_and_report_regenerates(
     results = json.loads((run_dir / "results.json").read_text())
     assert results["columns"] == ["bc", "pbc", "rvs", "sb1", "sb2"]
     records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    assert {(r["column"], r["epoch"]) for r in records} == {
+    evaluations = [r for r in records if r["kind"] == "eval"]
+    assert sorted((r["column"], r["epoch"]) for r in evaluations) == sorted(
         (c, e) for c in results["columns"] for e in (1, 2)
-    }  # periodic evaluation: after each of the 2 epochs
+    )  # periodic evaluation: after each of the 2 epochs, each exactly once
+    # training losses: every policy epoch, and every epoch (1) of every QRN fit (0, 1, 2)
+    train = {(r["column"], r["step"]) for r in records if r["kind"] == "train"}
+    expected = {(c, e) for c in results["columns"] for e in (1, 2)}
+    expected |= {(f"qrn-{n}", 1) for n in range(3)}
+    assert train == expected
+    assert all(np.isfinite(r["loss"]) for r in records if r["kind"] == "train")
     for record in results["records"]["sb2"]:
+        curve = record["curve"]
+        assert [e["epoch"] for e in curve] == [1, 2] and record["last"] == curve[-1]
+        # "best" is the first evaluation with the highest score (selection on the test score)
+        top = max(e["score"] for e in curve)
+        assert record["best"] == next(e for e in curve if e["score"] == top)
         assert 0.0 <= record["last"]["score"] <= 100.0
-        assert record["best"]["score"] >= record["last"]["score"]
-    json.loads((run_dir / "config.json").read_text())
+    # config.json is what --resume reads back: the plan and the overrides of the command line
+    from superb.pipeline.rundir import load_run_config
+
+    plan, config = load_run_config(run_dir)
+    assert (plan.dataset, plan.data_size, plan.eval_episodes, plan.eval_every) == (
+        DATASET,
+        2000,
+        2,
+        1,
+    )
+    assert plan.methods == ("bc", "pbc", "rvs", "superb") and plan.iterations == (1, 2)
+    assert (config.qrn.members, config.qrn.hidden, config.policy.epochs) == (2, (16,), 2)
     with np.load(run_dir / "seed-0" / "labels.npz") as labels:
         # the paper's guarantee: augmented labels dominate the Monte-Carlo ones
         assert (labels["labels_2"] >= labels["labels_0"] - 1e-9).all()
@@ -172,7 +194,8 @@ def test_resume_after_kill_matches_uninterrupted(
 def test_augment_labels_equal_the_pipeline(
     data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from superb.core.augment import run_superb, stage_seed
+    from superb.common.seeding import stage_seed
+    from superb.core.augment import run_superb
     from superb.data.io import read_dataset
     from superb.envs import registry
     from superb.pipeline.config import apply_overrides, get_preset
@@ -241,7 +264,7 @@ def test_pbc_ranks_recorded_trajectories_by_their_first_monte_carlo_label() -> N
     """
     from superb.agents.rvs import top_fraction_mask
     from superb.core.augment import label_setup
-    from superb.pipeline.run import trajectory_scores
+    from superb.pipeline.stages import trajectory_scores
 
     rewards = np.array([-1, 0, -1, -1, -1, -1, -1, -1, -1, -1, -1, 0], dtype=float)
     timeouts = np.zeros(12, dtype=bool)

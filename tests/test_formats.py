@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import logging
+import os
 from pathlib import Path
 
 import h5py
@@ -153,3 +155,186 @@ def test_bad_file(name: str, capsys: pytest.CaptureFixture[str]) -> None:
     _, err = capsys.readouterr()
     assert exit_info.value.code == 2
     assert err == f"superb: error: {info.value}\n"
+
+
+# ----------------------------------------------------------------- reader robustness
+def _good_files(tmp_path: Path) -> list[Path]:
+    data = consistent_dataset()
+    paths = [tmp_path / "good.hdf5", tmp_path / "good.npz"]
+    for path in paths:
+        write_dataset(path, data)
+    return paths
+
+
+def test_unreadable_file_says_permission_denied(tmp_path: Path) -> None:
+    for path in _good_files(tmp_path):
+        path.chmod(0)
+        try:
+            if os.access(path, os.R_OK):
+                pytest.skip("running as root: chmod 000 does not stop reading")
+            with pytest.raises(DataError) as info:
+                read_dataset(path)
+        finally:
+            path.chmod(0o644)
+        assert str(info.value) == f"{path}: field 'file': cannot read: Permission denied"
+
+
+def test_read_error_is_reported_before_the_format_library(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The same check where chmod cannot take effect (root): h5py and zipfile said 'corrupt'."""
+    import superb.data.io
+
+    def denied(path: object, *args: object, **kwargs: object) -> object:
+        raise PermissionError(13, "Permission denied", str(path))
+
+    paths = _good_files(tmp_path)
+    monkeypatch.setattr(superb.data.io, "open", denied, raising=False)
+    for path in paths:
+        with pytest.raises(DataError) as info:
+            read_dataset(path)
+        assert str(info.value) == f"{path}: field 'file': cannot read: Permission denied"
+
+
+def test_npz_reader_matches_numpy(tmp_path: Path) -> None:
+    """The size-checking member reader loads what np.load loads (orders, dtypes, scalars)."""
+    rng = np.random.default_rng(3)
+    arrays = {
+        "c_order": rng.normal(size=(4, 3)).astype(np.float32),
+        "fortran": np.asfortranarray(rng.normal(size=(4, 3))),
+        "flags": np.array([True, False, True]),
+        "ints": np.arange(5, dtype=np.int16),
+        "scalar_text": np.asarray("hello"),
+        "empty": np.zeros((0, 2)),
+    }
+    from superb.data.ogbench_npz import _load_npz
+
+    for save in (np.savez, np.savez_compressed):
+        path = tmp_path / f"{save.__name__}.npz"
+        save(path, **arrays)
+        loaded = _load_npz(path)
+        assert set(loaded) == set(arrays)
+        for key, value in arrays.items():
+            assert loaded[key].dtype == value.dtype, key
+            np.testing.assert_array_equal(loaded[key], value, err_msg=key)
+
+
+def test_npz_member_that_is_not_an_array(tmp_path: Path) -> None:
+    import zipfile
+
+    path = tmp_path / "notes.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("README.txt", "not an array")
+    with pytest.raises(DataError) as info:
+        read_dataset(path)
+    assert str(info.value) == (
+        f"{path}: field 'README.txt': is not a .npy array (no valid .npy header)"
+    )
+
+
+def test_many_repaired_boundaries_warn(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """next_observations unrelated to the next step: every step becomes a boundary, loudly."""
+    n = 50
+    rng = np.random.default_rng(5)
+    timeouts = np.zeros(n, bool)
+    timeouts[-1] = True
+    arrays = {
+        "observations": rng.normal(size=(n, 3)),
+        "next_observations": rng.normal(size=(n, 3)),
+        "actions": np.zeros((n, 2)),
+        "rewards": np.zeros(n),
+        "terminals": np.zeros(n, bool),
+        "timeouts": timeouts,
+    }
+    path = tmp_path / "unrelated-next.hdf5"
+    with h5py.File(path, "w") as handle:
+        for key, value in arrays.items():
+            handle.create_dataset(key, data=value)
+    with caplog.at_level(logging.WARNING, logger="superb"):
+        data = read_dataset(path)
+    assert data.metadata["boundaries_added"] == n - 1 and data.num_episodes == n
+    (record,) = [r for r in caplog.records if r.levelno == logging.WARNING]
+    message = record.getMessage()
+    assert message.startswith(f"{path}: next_observations differs from the following step's")
+    assert f"at {n - 1} of {n} steps (98.0%)" in message and "\n" not in message
+
+
+def test_few_repaired_boundaries_do_not_warn(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """AntMaze-like: one unflagged jump in 200 steps (0.5%) is repaired silently."""
+    n = 200
+    obs = np.arange(n * 2, dtype=np.float32).reshape(n, 2)
+    nxt = obs + 2
+    nxt[99] = [-7, -7]
+    path = tmp_path / "one-jump.hdf5"
+    with h5py.File(path, "w") as handle:
+        for key, value in {
+            "observations": obs,
+            "next_observations": nxt,
+            "actions": np.zeros((n, 2)),
+            "rewards": np.zeros(n),
+        }.items():
+            handle.create_dataset(key, data=value)
+    with caplog.at_level(logging.WARNING, logger="superb"):
+        data = read_dataset(path)
+    assert data.metadata["boundaries_added"] == 1
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def _raw_ogbench(path: Path) -> None:
+    rng = np.random.default_rng(7)
+    terminals = np.zeros(8, bool)
+    terminals[[3, 7]] = True
+    np.savez(
+        path,
+        observations=rng.normal(size=(8, 2)).astype(np.float32),
+        actions=rng.normal(size=(8, 2)).astype(np.float32),
+        terminals=terminals,
+        qpos=rng.normal(size=(8, 2)).astype(np.float32),
+    )
+
+
+@pytest.mark.parametrize("target", ["copy.npz", "copy.hdf5", "copy-minari"])
+def test_has_rewards_false_survives_conversion(tmp_path: Path, target: str) -> None:
+    """A raw OGBench file has no rewards; converting it must not turn its zeros into rewards."""
+    if target == "copy-minari":
+        pytest.importorskip("minari", reason="minari is not installed")
+        pytest.importorskip("jax", reason="minari[create] needs jax")
+    _raw_ogbench(tmp_path / "raw.npz")
+    raw = read_dataset(tmp_path / "raw.npz")
+    assert raw.metadata["has_rewards"] is False and not raw.rewards.any()
+    write_dataset(tmp_path / target, raw)
+    back = read_dataset(tmp_path / target)
+    assert back.metadata["has_rewards"] is False
+    # Once a task gives it rewards, the data has rewards, in every format.
+    task = singletask_relabel(raw, np.zeros(2), 0.5)
+    assert task.metadata["has_rewards"] is True
+    write_dataset(tmp_path / f"task-{target}", task)
+    assert read_dataset(tmp_path / f"task-{target}").metadata["has_rewards"] is True
+
+
+def test_has_rewards_true_for_files_with_rewards(tmp_path: Path) -> None:
+    data = consistent_dataset()
+    for name in ("a.hdf5", "a.npz"):
+        write_dataset(tmp_path / name, data)
+        assert read_dataset(tmp_path / name).metadata["has_rewards"] is True, name
+    _raw_ogbench(tmp_path / "raw.npz")
+    with np.load(tmp_path / "raw.npz") as archive:
+        assert "rewards" not in archive.files
+    write_dataset(tmp_path / "raw-copy.npz", read_dataset(tmp_path / "raw.npz"))
+    with np.load(tmp_path / "raw-copy.npz") as archive:
+        assert "rewards" not in archive.files  # no placeholder zeros written as rewards
+
+
+def test_minari_dict_observations_are_flattened_to_rank_2() -> None:
+    from superb.data.minari_io import _flat_observations
+
+    observations = {
+        "achieved_goal": np.zeros((4, 2)),
+        "pixels": np.ones((4, 2, 3)),  # array entries are flattened, not rejected
+    }
+    flat = _flat_observations(observations, "x")
+    assert flat.shape == (4, 8)
+    only = _flat_observations({"observation": np.zeros((4, 5)), "desired_goal": 0}, "x")
+    assert only.shape == (4, 5)

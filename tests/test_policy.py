@@ -242,7 +242,7 @@ def test_filtered_bc_reproduces_top_trajectories():
     a = (0.3 * s[:, 0] + offset + rng.normal(0, NOISE, len(s)))[:, None]
     config = dataclasses.replace(TINY, conditioned=False, filter_top_fraction=0.2)
     filtered = train_policy(
-        s, a, None, config, seed=0, episode_ids=ids, episode_returns=episode_returns
+        s, a, None, config, seed=0, trajectory_ids=ids, trajectory_scores=episode_returns
     )
     hs, _, _ = make_data(4, 500)
     top_rule = 0.3 * hs[:, 0] + 0.6
@@ -256,7 +256,7 @@ def test_filtered_bc_reproduces_top_trajectories():
 
 def test_filter_needs_episode_information(data):
     s, a, g = data
-    with pytest.raises(SuperbError, match="episode_ids"):
+    with pytest.raises(SuperbError, match="trajectory_ids"):
         train_policy(s, a, g, dataclasses.replace(TINY, filter_top_fraction=0.1), seed=0)
 
 
@@ -336,20 +336,42 @@ def _leaves(model):
 def test_same_seed_same_parameters_other_seed_different(data):
     s, a, g = data
     config = dataclasses.replace(TINY, epochs=2)
-    first, second = (train_policy(s, a, g, config, seed=7) for _ in range(2))
+    losses: list[list[float]] = [[], []]
+    first, second = (
+        train_policy(s, a, g, config, seed=7, log=lambda e, info, k=k: losses[k].append(info))
+        for k in range(2)
+    )
     for x, y in zip(_leaves(first), _leaves(second), strict=True):
         np.testing.assert_array_equal(x, y)
-    np.testing.assert_array_equal(first.loss_history, second.loss_history)
+    assert losses[0] == losses[1] and len(losses[0]) == 2
     other = train_policy(s, a, g, config, seed=8)
     assert not all(
         np.array_equal(x, y) for x, y in zip(_leaves(first), _leaves(other), strict=True)
     )
 
 
-def test_loss_history_decreases(rvs_model):
-    history = np.asarray(rvs_model.loss_history)
-    assert history.shape == (TINY.epochs,)
-    assert history[-1] < history[0] - 1.0
+def test_logged_loss_decreases(data):
+    s, a, g = data
+    logged: list[tuple[int, float]] = []
+    train_policy(
+        s, a, g, TINY, seed=0, log=lambda epoch, info: logged.append((epoch, info["loss"]))
+    )
+    assert [epoch for epoch, _ in logged] == list(range(1, TINY.epochs + 1))
+    assert logged[-1][1] < logged[0][1] - 1.0
+
+
+def test_periodic_evaluation_compiles_the_policy_once(data):
+    """A model handed to on_epoch must keep one pytree structure and shape every epoch: a
+    growing training-history leaf made every periodic evaluation compile again."""
+    from superb.agents import rvs
+
+    s, a, g = data
+    rvs._act.clear_cache()
+    train_policy(
+        s, a, g, dataclasses.replace(TINY, epochs=3), seed=0,
+        on_epoch=lambda epoch, model: act(model, s[:8], g[:8]), every=1,
+    )  # fmt: skip
+    assert rvs._act._cache_size() == 1
 
 
 def test_checkpoint_round_trip(tmp_path, rvs_model, bc_model, held_out):
@@ -360,7 +382,6 @@ def test_checkpoint_round_trip(tmp_path, rvs_model, bc_model, held_out):
         loaded = load_policy(path)
         assert loaded.config == model.config
         np.testing.assert_array_equal(act(loaded, hs, hg), act(model, hs, hg))
-        np.testing.assert_array_equal(loaded.loss_history, model.loss_history)
         assert read_policy_metadata(path) == {"dataset": "toy", "seed": 0}
 
 
@@ -447,5 +468,8 @@ def test_constant_feature_and_progress_bar(data, capsys):
     s, a, g = data
     s = np.concatenate([s, np.full((N, 1), 5.0)], axis=1)  # zero spread: centred, not scaled
     model = train_policy(s, a, g, dataclasses.replace(TINY, epochs=2), seed=0, progress=True)
+    # centred, not scaled: mean 5, std taken as 1 (dividing by its zero spread would give NaN)
+    assert float(model.obs_mean[-1]) == 5.0 and float(model.obs_std[-1]) == 1.0
+    np.testing.assert_allclose(model.obs_mean[:-1], s[:, :-1].mean(axis=0), rtol=1e-5)
     assert np.isfinite(act(model, s[:10], g[:10])).all()
     assert "policy" in capsys.readouterr().err

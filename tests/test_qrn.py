@@ -492,6 +492,10 @@ def test_constant_dimension_and_tiny_dataset() -> None:
     """A constant input dimension and N < batch_size train without NaN."""
     obs = np.column_stack([np.linspace(0, 1, 10), np.full(10, 3.0)])
     model = train_qrn(obs, np.linspace(-1, 1, 10), TINY, seed=0)
+    # the constant dimension is centred, not scaled: its std is taken as 1, not 0
+    np.testing.assert_array_equal(model.obs_std[1], 1.0)
+    np.testing.assert_allclose(model.obs_mean, [0.5, 3.0])
+    np.testing.assert_allclose(model.obs_std[0], np.linspace(0, 1, 10).std())
     assert np.isfinite(predict_quantiles(model, np.array([[0.5, 100.0]]))).all()
 
 

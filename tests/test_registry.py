@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from superb.envs import registry
+from superb.envs import make, registry, scoring
 from superb.errors import SuperbError
 
 
@@ -25,7 +25,7 @@ def test_resolve_names() -> None:
     assert registry.resolve("pointmaze-medium-navigate").env is None  # goal-conditioned
     hopper = registry.resolve("hopper-random")
     assert hopper.ref_scores == (-20.272305, 3234.3) and hopper.score == "d4rl"
-    assert registry.normalized_score(hopper, 3234.3, 0.0) == pytest.approx(100.0)
+    assert scoring.normalized_score(hopper, 3234.3, 0.0) == pytest.approx(100.0)
     antmaze = registry.resolve("antmaze-medium-diverse-v2")
     assert (antmaze.reward_transform, antmaze.gamma, antmaze.origin) == ("antmaze", 0.997, "d4rl")
     with pytest.raises(SuperbError, match="unknown dataset 'pointmaze-tiny-stitch'"):
@@ -56,7 +56,7 @@ def test_pointmaze_env_success_matches_labels() -> None:
     data, spec = registry.load("pointmaze-medium-stitch-singletask", size=20_000, progress=False)
     success = data.rewards == 0
     assert 10 < success.sum() < data.num_steps  # both kinds present
-    env = registry.make_env(spec)
+    env = make.make_env(spec)
     env.reset(seed=0)
     unwrapped = env.unwrapped
     # the maze XML OGBench writes to the temp folder is not left behind
@@ -76,7 +76,7 @@ def test_pointmaze_env_success_matches_labels() -> None:
 
 def test_maze2d_env_rewards_match_labels() -> None:
     data, spec = registry.load("maze2d-umaze", size=3_000, progress=False)
-    env = registry.make_env(spec)
+    env = make.make_env(spec)
     obs, _ = env.reset(seed=0)
     assert obs.shape == data.observations.shape[1:]
     unwrapped = env.unwrapped
@@ -96,17 +96,21 @@ def test_maze2d_env_rewards_match_labels() -> None:
 
 def test_locomotion_env_steps() -> None:
     data, spec = registry.load("hopper-random", size=500, progress=False)
-    env = registry.make_env(spec)
+    env = make.make_env(spec)
     obs, _ = env.reset(seed=0)
     assert obs.shape == data.observations.shape[1:]
+    x_before = float(env.unwrapped.data.qpos[0])
     _, reward, *_ = env.step(np.zeros(data.actions.shape[1], np.float32))
-    assert np.isfinite(reward)
+    # Hopper's reward with a zero action: forward velocity (x displacement / dt) + 1 for
+    # being healthy, no control cost
+    velocity = (float(env.unwrapped.data.qpos[0]) - x_before) / env.unwrapped.dt
+    assert reward == pytest.approx(velocity + 1.0, abs=1e-9)
     env.close()
 
 
 def test_vector_env_steps_all_copies() -> None:
     spec = registry.resolve("pointmaze-medium-stitch-singletask")
-    envs = registry.make_vector_env(spec, 3)
+    envs = make.make_vector_env(spec, 3)
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (3, 2)
     _, rewards, _, _, info = envs.step(np.zeros((3, 2), np.float32))

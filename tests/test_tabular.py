@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from superb.errors import DataError
+from superb.errors import DataError, SuperbError
 from superb.tabular import (
     TabularDataset,
     chain_coverage,
@@ -20,6 +21,7 @@ from superb.tabular import (
     run_tabular_superb,
 )
 from superb.tabular.coverage import chain_dataset_actions
+from superb.tabular.io import read_tabular
 from superb.tabular.sample_complexity import (
     all_trajectories,
     bootstrap_estimates,
@@ -180,3 +182,64 @@ def test_sample_complexity_shape_and_bounds() -> None:
 def test_rows_must_be_contiguous() -> None:
     with pytest.raises(DataError, match="episode 'a' rows are not contiguous"):
         TabularDataset.from_rows(["a", "b", "a"], [0, 1, 2], [0, 0, 0], [1.0, 1.0, 1.0])
+
+
+ROWS = "a,s0,x,0\na,s1,y,1\nb,s0,y,2\n"
+
+
+def test_csv_with_excel_byte_order_mark(tmp_path: Path) -> None:
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + f"episode,state,action,reward\n{ROWS}".encode())
+    dataset = read_tabular(path)
+    assert dataset.episode_names == ("a", "b") and dataset.state_names == ("s0", "s1")
+    assert dataset.trajectories.rewards.tolist() == [0.0, 1.0, 2.0]
+
+
+def test_csv_duplicate_header_is_rejected(tmp_path: Path) -> None:
+    path = tmp_path / "dup.csv"
+    path.write_text(f"episode,state,reward,action, reward\n{ROWS.replace(',0', ',0,9')}")
+    with pytest.raises(DataError) as info:
+        read_tabular(path)
+    assert str(info.value) == (
+        f"{path}: field 'reward': the header names this column twice (columns 3 and 5)"
+    )
+
+
+def test_csv_blank_header_names_may_repeat(tmp_path: Path) -> None:
+    """Excel's trailing empty columns (",,") are extra columns, not duplicates."""
+    path = tmp_path / "blank.csv"
+    path.write_text("episode,state,action,reward,,\n" + ROWS.replace("\n", ",,\n"))
+    assert read_tabular(path).trajectories.num_steps == 3
+
+
+def test_csv_not_utf8(tmp_path: Path) -> None:
+    path = tmp_path / "latin1.csv"
+    path.write_bytes("episode,state,action,reward\na,café,x,1\n".encode("latin-1"))
+    with pytest.raises(DataError) as info:
+        read_tabular(path)
+    assert str(info.value) == (
+        f"{path}: field 'file': not UTF-8 text (byte 0xe9 on line 2); save it as UTF-8"
+    )
+
+
+def test_zero_quantiles_message() -> None:
+    dataset = figure1_dataset()
+    for iterations in (0, 1):  # checked up front, not only when a proposal is computed
+        with pytest.raises(SuperbError) as info:
+            run_tabular_superb(dataset, iterations, num_quantiles=0)
+        assert str(info.value) == "num_quantiles must be >= 1, got 0"
+    with pytest.raises(SuperbError, match=r"^top_k must be in 1\.\.20, got 21$"):
+        run_tabular_superb(dataset, 1, top_k=21)
+    with pytest.raises(SuperbError, match=r"^num_quantiles must be >= 1, got 0$"):
+        empirical_top_quantile_mean(np.zeros(2, np.int64), np.zeros(2), 1, 0, 1)
+
+
+def test_toy_run_zero_quantiles_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from superb.pipeline.cli import main
+
+    path = tmp_path / "rows.csv"
+    path.write_text(f"episode,state,action,reward\n{ROWS}")
+    with pytest.raises(SystemExit) as info:
+        main(["toy", "run", str(path), "--quantiles", "0"])
+    assert info.value.code == 2
+    assert capsys.readouterr().err == "superb: error: num_quantiles must be >= 1, got 0\n"

@@ -6,8 +6,10 @@ field its error must name and a piece of the message.
 
 from __future__ import annotations
 
+import io
 import json
 import shutil
+import zipfile
 from pathlib import Path
 
 import h5py
@@ -46,6 +48,25 @@ def write_h5(name: str, arrays: dict[str, np.ndarray]) -> None:
     with h5py.File(BAD / name, "w") as handle:
         for key, value in arrays.items():
             handle.create_dataset(key, data=value)
+
+
+def npy_bytes(array: np.ndarray, *, shape: tuple[int, ...] | None = None, cut: int = 0) -> bytes:
+    """``array`` as a .npy file; ``shape`` overrides the header's, ``cut`` drops final bytes."""
+    buffer = io.BytesIO()
+    header = np.lib.format.header_data_from_array_1_0(array)
+    if shape is not None:
+        header["shape"] = shape
+    np.lib.format.write_array_header_1_0(buffer, header)
+    buffer.write(array.tobytes())
+    raw = buffer.getvalue()
+    return raw[: len(raw) - cut]
+
+
+def write_npz_members(name: str, members: dict[str, bytes]) -> None:
+    """An .npz archive whose members are given as raw .npy bytes (may be malformed)."""
+    with zipfile.ZipFile(BAD / name, "w") as archive:
+        for key, raw in members.items():
+            archive.writestr(f"{key}.npy", raw)
 
 
 def changed(base: dict[str, np.ndarray], **changes: object) -> dict[str, np.ndarray]:
@@ -110,6 +131,38 @@ def main() -> None:
     with h5py.File(BAD / "object-infos.hdf5", "a") as handle:
         handle.create_dataset("infos/goal", data=["a"] * N, dtype=h5py.string_dtype())
     expected["object-infos.hdf5"] = ["infos/goal", "holds variable-length/object data"]
+    h5(
+        "rank-3-observations.hdf5",
+        changed(d4, observations=np.zeros((N, 2, 2), np.float32)),
+        "observations",
+        "must have rank 2 (steps, features), found shape (10, 2, 2): flatten image/array "
+        "observations first",
+    )
+    h5(
+        "no-action-features.hdf5",
+        changed(d4, actions=np.zeros((N, 0), np.float32)),
+        "actions",
+        "has no features (shape (10, 0))",
+    )
+    huge = d4["rewards"].astype(np.float64)
+    huge[5] = 1e302  # finite, but not in float32
+    h5(
+        "huge-rewards.hdf5",
+        changed(d4, rewards=huge),
+        "rewards",
+        "has 1e+302 at step 5, beyond the float32 range",
+    )
+    # A header claiming 13 TB in a file of a few KB (chunks never written): no reader may
+    # believe it and allocate.
+    write_h5("huge-length.hdf5", changed(d4, observations=None))
+    with h5py.File(BAD / "huge-length.hdf5", "a") as handle:
+        handle.create_dataset(
+            "observations", shape=(2**40, 3), dtype=np.float32, chunks=(1024, 3), compression="gzip"
+        )
+    expected["huge-length.hdf5"] = [
+        "observations",
+        "claims shape (1099511627776, 3) of float32 (13.2 TB), more than a file of",
+    ]
     write_h5("truncated.hdf5", changed(d4, observations=np.zeros((N, 4000), np.float32)))
     raw = (BAD / "truncated.hdf5").read_bytes()
     (BAD / "truncated.hdf5").write_bytes(raw[: len(raw) // 2])
@@ -160,6 +213,47 @@ def main() -> None:
         "terminals",
         "the last entry must end a trajectory",
     )
+    bad_masks = np.ones(N, np.float32)
+    bad_masks[3] = 2
+    npz(
+        "bad-masks.npz",
+        changed(og, masks=bad_masks),
+        "masks",
+        "must be boolean or 0/1, found 2.0 at entry 3",
+    )
+    npz(
+        "rank-2-masks.npz",
+        changed(og, masks=np.ones((N, 1), np.float32)),
+        "masks",
+        "must have rank 1 (one per entry), found shape (10, 1)",
+    )
+    npz(
+        "no-features.npz",
+        changed(og, observations=np.zeros((N, 0), np.float32)),
+        "observations",
+        "has no features (shape (8, 0))",
+    )
+    np.save(BAD / "npy-renamed.npy", og["observations"])
+    (BAD / "npy-renamed.npy").rename(BAD / "npy-renamed.npz")
+    expected["npy-renamed.npz"] = ["file", "is a single .npy array, not an .npz archive"]
+    members = {key: npy_bytes(value) for key, value in og.items()}
+    write_npz_members(
+        "truncated-member.npz", members | {"observations": npy_bytes(og["observations"], cut=60)}
+    )
+    expected["truncated-member.npz"] = [
+        "observations",
+        "the archive member is truncated or corrupt: its header claims shape (10, 3) of float32 "
+        "(120 bytes), the member holds 60 bytes",
+    ]
+    write_npz_members(
+        "huge-length.npz",
+        members | {"observations": npy_bytes(og["observations"], shape=(2**40, 3))},
+    )
+    expected["huge-length.npz"] = [
+        "observations",
+        "the archive member is truncated or corrupt: its header claims shape (1099511627776, 3) "
+        "of float32 (13.2 TB), the member holds 120 bytes",
+    ]
     np.savez(BAD / "truncated.npz", **changed(og, observations=np.zeros((N, 4000), np.float32)))
     raw = (BAD / "truncated.npz").read_bytes()
     (BAD / "truncated.npz").write_bytes(raw[: len(raw) // 2])
@@ -169,6 +263,15 @@ def main() -> None:
     folder.mkdir(parents=True)
     write_h5("minari-no-metadata/data/main_data.hdf5", {"episode_0/rewards": np.zeros(3)})
     expected["minari-no-metadata"] = ["metadata.json", "missing: not a Minari dataset folder"]
+    folder = BAD / "minari-no-data-file" / "data"
+    folder.mkdir(parents=True)
+    (folder / "metadata.json").write_text(
+        json.dumps({"dataset_id": "bad/no-data-file-v0", "data_format": "hdf5"}) + "\n"
+    )
+    expected["minari-no-data-file"] = [
+        "data/main_data.hdf5",
+        "missing: the Minari dataset has metadata.json but no data file",
+    ]
 
     (BAD / "EXPECTED.json").write_text(json.dumps(expected, indent=1, sort_keys=True) + "\n")
     print(f"wrote {len(expected)} malformed files to {BAD}")

@@ -75,6 +75,7 @@ import dataclasses
 import functools
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -86,8 +87,16 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.common.checkpoint import load_kind, restore_arrays, save_checkpoint
+from superb.common.checkpoint import (
+    load_model_file,
+    read_user_metadata,
+    restore_arrays,
+    save_model_file,
+)
 from superb.common.checks import is_int, is_real
+from superb.common.networks import MLP, ORTHOGONAL, gaussian_log_prob, sample_gaussian
+from superb.common.normalization import mean_std
+from superb.common.training import scan_updates
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
 
@@ -96,6 +105,7 @@ __all__ = [
     "IQLConfig",
     "IQLModel",
     "act",
+    "create",
     "expectile_loss",
     "iql_preset",
     "load_iql",
@@ -105,6 +115,7 @@ __all__ = [
     "save_iql",
     "train_iql",
     "train_iql_on",
+    "update",
     "value",
     "with_run_discount",
 ]
@@ -121,8 +132,6 @@ HISTORY_KEYS: tuple[str, ...] = (
     "adv_mean",  # mean advantage min target Q - new V
     "weight_mean",  # mean clipped exp(beta * advantage)
 )
-_LOG_2PI = math.log(2.0 * math.pi)
-_MIN_STD = 1e-6
 _ACTION_SLACK = 1e-4  # dataset actions may exceed [-1, 1] by this much (float rounding)
 
 
@@ -243,20 +252,10 @@ def _check_real(
 
 # ---------------------------------------------------------------------------- networks
 
-_default_init = nn.initializers.orthogonal(math.sqrt(2.0))
 
-
-class _MLP(nn.Module):
-    """ReLU MLP ``hidden -> out`` (no activation on the output); orthogonal(sqrt 2) kernels."""
-
-    hidden: tuple[int, ...]
-    out: int
-
-    @nn.compact
-    def __call__(self, x: jax.Array) -> jax.Array:
-        for width in self.hidden:
-            x = nn.relu(nn.Dense(width, kernel_init=_default_init)(x))
-        return nn.Dense(self.out, kernel_init=_default_init)(x)
+def _mlp(hidden: tuple[int, ...], out: int, name: str | None = None) -> MLP:
+    """IQL's networks: ReLU MLPs with orthogonal(sqrt 2) kernels, output layers included."""
+    return MLP(hidden, out, kernel_init=ORTHOGONAL, name=name)
 
 
 class _Value(nn.Module):
@@ -264,7 +263,7 @@ class _Value(nn.Module):
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> jax.Array:
-        return _MLP(self.hidden, 1)(observations)[..., 0]
+        return _mlp(self.hidden, 1)(observations)[..., 0]
 
 
 class _TwinCritic(nn.Module):
@@ -273,8 +272,8 @@ class _TwinCritic(nn.Module):
     @nn.compact
     def __call__(self, observations: jax.Array, actions: jax.Array) -> tuple[jax.Array, jax.Array]:
         x = jnp.concatenate([observations, actions], axis=-1)
-        q1 = _MLP(self.hidden, 1, name="q1")(x)[..., 0]
-        q2 = _MLP(self.hidden, 1, name="q2")(x)[..., 0]
+        q1 = _mlp(self.hidden, 1, name="q1")(x)[..., 0]
+        q2 = _mlp(self.hidden, 1, name="q2")(x)[..., 0]
         return q1, q2
 
 
@@ -289,7 +288,7 @@ class _Actor(nn.Module):
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-        mean = _MLP(self.hidden, self.act_dim)(observations)
+        mean = _mlp(self.hidden, self.act_dim)(observations)
         if self.tanh_mean:
             mean = jnp.tanh(mean)
         log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
@@ -340,12 +339,6 @@ def expectile_loss(diff: jax.Array, expectile: float) -> jax.Array:
     """
     weight = jnp.where(diff > 0, expectile, 1.0 - expectile)
     return weight * jnp.square(diff)
-
-
-def _gaussian_log_prob(mean: jax.Array, log_std: jax.Array, actions: jax.Array) -> jax.Array:
-    """Log-density of a diagonal Gaussian, summed over action dimensions."""
-    z = (actions - mean) * jnp.exp(-log_std)
-    return -jnp.sum(0.5 * jnp.square(z) + log_std + 0.5 * _LOG_2PI, axis=-1)
 
 
 def _awr_weights(advantage: jax.Array, temperature: float, max_weight: float) -> jax.Array:
@@ -404,7 +397,7 @@ def _update(
 
     def actor_loss(actor_params: Any) -> jax.Array:
         mean, log_std = actor.apply(actor_params, obs)
-        return -jnp.mean(weights * _gaussian_log_prob(mean, log_std, acts))
+        return -jnp.mean(weights * gaussian_log_prob(mean, log_std, acts))
 
     a_loss, grads = jax.value_and_grad(actor_loss)(params["actor"])
     updates, actor_opt = optimizers["actor"].update(grads, opt_states["actor"], params["actor"])
@@ -443,6 +436,19 @@ def _update(
     return new_params, new_opt, info
 
 
+def create(
+    config: IQLConfig, key: jax.Array, obs_dim: int, act_dim: int
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Fresh ``(params, optimiser states)`` of actor, twin critic, target critic and value."""
+    params = _init_params(config, key, obs_dim, act_dim)
+    return params, _init_opt_states(config, params)
+
+
+update = jax.jit(_update, static_argnames="config")
+update.__doc__ = """One IQL update on a batch of normalised transitions ``{observations, actions,
+rewards, next_observations, masks}``: ``(params, opt_states, info)`` (info: HISTORY_KEYS)."""
+
+
 @functools.partial(
     jax.jit,
     static_argnames=("config", "length"),
@@ -471,8 +477,8 @@ def _train_chunk(
         return (params, opt_states), info
 
     steps = start + jnp.arange(length, dtype=jnp.int32)
-    (params, opt_states), infos = jax.lax.scan(step, (params, opt_states), steps)
-    return params, opt_states, jax.tree.map(jnp.mean, infos)
+    (params, opt_states), info = scan_updates(step, (params, opt_states), steps)
+    return params, opt_states, info
 
 
 @struct.dataclass
@@ -526,8 +532,7 @@ def _normalisation(obs: np.ndarray, enabled: bool) -> tuple[np.ndarray, np.ndarr
     """Mean and std of the observations (a too-small std replaced by 1), or (0, 1)."""
     if not enabled:
         return np.zeros(obs.shape[1]), np.ones(obs.shape[1])
-    std = obs.std(axis=0)
-    return obs.mean(axis=0), np.where(std > _MIN_STD, std, 1.0)
+    return mean_std(obs)
 
 
 def train_iql(
@@ -540,13 +545,15 @@ def train_iql(
     seed: int,
     *,
     progress: bool = False,
+    log: Callable[[int, dict[str, float]], None] | None = None,
 ) -> IQLModel:
     """Train IQL on transitions ``(s, a, r, s', m)``.
 
     ``observations``/``next_observations`` (N, obs_dim), ``actions`` (N, act_dim) in [-1, 1],
     ``rewards`` (N,) already transformed, ``masks`` (N,) 0 where the step is terminal (no
     bootstrap) and 1 elsewhere, timeouts included. Runs ``config.steps`` updates in chunks of
-    ``config.chunk_steps``; ``progress`` shows a tqdm bar with the latest chunk's losses.
+    ``config.chunk_steps``; ``progress`` shows a tqdm bar with the latest chunk's losses, and
+    ``log(updates_done, chunk means of HISTORY_KEYS)`` is called after every chunk.
     """
     if not isinstance(config, IQLConfig):
         raise SuperbError(f"config must be an IQLConfig, got {type(config).__name__}")
@@ -584,8 +591,7 @@ def train_iql(
         "masks": as32(mask),
     }
     init_key, sample_key = jax.random.split(jax.random.key(seed))
-    params = _init_params(config, init_key, obs.shape[1], acts.shape[1])
-    opt_states = _init_opt_states(config, params)
+    params, opt_states = create(config, init_key, obs.shape[1], acts.shape[1])
 
     history: dict[str, list[Any]] = {key: [] for key in (*HISTORY_KEYS, "step")}
     bar = tqdm(total=config.steps, desc="iql", unit="step", disable=not progress)
@@ -605,6 +611,8 @@ def train_iql(
         for key in HISTORY_KEYS:
             history[key].append(info[key])
         history["step"].append(done)
+        if log is not None:
+            log(done, {key: float(info[key]) for key in HISTORY_KEYS})
         bar.update(length)
         if progress:
             bar.set_postfix(
@@ -632,6 +640,7 @@ def train_iql_on(
     *,
     rewards: np.ndarray | None = None,
     progress: bool = False,
+    log: Callable[[int, dict[str, float]], None] | None = None,
 ) -> IQLModel:
     """Train IQL on a :class:`Trajectories` dataset.
 
@@ -655,6 +664,7 @@ def train_iql_on(
         config,
         seed,
         progress=progress,
+        log=log,
     )
 
 
@@ -718,9 +728,8 @@ def act(model: IQLModel, observations: Any) -> np.ndarray:
 def sample_actions(model: IQLModel, observations: Any, rng: np.random.Generator) -> np.ndarray:
     """Actions drawn from the actor's Gaussian, clipped to [-1, 1]; ``rng`` gives the noise."""
     obs, single = _observations(model, observations)
-    mean, std = (np.asarray(x, np.float64) for x in _mean_and_std(model, obs))
-    actions = np.clip(mean + std * rng.standard_normal(mean.shape), -1.0, 1.0)
-    actions = actions.astype(np.float32)
+    mean, std = _mean_and_std(model, obs)
+    actions = sample_gaussian(mean, std, rng, 1.0)
     return actions[0] if single else actions
 
 
@@ -759,33 +768,27 @@ def save_iql(
         "obs_std": model.obs_std,
         "history": model.history,
     }
-    info = {
-        "kind": CHECKPOINT_KIND,
-        "config": model.config.to_json(),
-        "obs_dim": model.obs_dim,
-        "act_dim": model.act_dim,
-        "user": metadata or {},
-    }
-    save_checkpoint(path, jax.device_get(state), info)
-
-
-def _read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
-    return load_kind(path, CHECKPOINT_KIND)
+    save_model_file(
+        path,
+        CHECKPOINT_KIND,
+        state,
+        model.config.to_json(),
+        metadata,
+        obs_dim=model.obs_dim,
+        act_dim=model.act_dim,
+    )
 
 
 def read_iql_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The user metadata stored by :func:`save_iql`."""
-    return _read(path)[1]["user"]
+    return read_user_metadata(path, CHECKPOINT_KIND)
 
 
 def load_iql(path: str | os.PathLike[str]) -> IQLModel:
     """Read a model written by :func:`save_iql`; the file holds everything needed."""
-    state, info = _read(path)
-    try:
-        config = IQLConfig(**info["config"])
-        obs_dim, act_dim = int(info["obs_dim"]), int(info["act_dim"])
-    except (KeyError, TypeError, ValueError, SuperbError) as error:
-        raise DataError("config", f"invalid iql config: {error}", str(path)) from None
+    state, config, (obs_dim, act_dim) = load_model_file(
+        path, CHECKPOINT_KIND, lambda fields: IQLConfig(**fields), "obs_dim", "act_dim"
+    )
     expected = jax.eval_shape(lambda: _init_params(config, jax.random.key(0), obs_dim, act_dim))
     shapes = {
         "params": jax.tree.map(lambda spec: spec.shape, expected),

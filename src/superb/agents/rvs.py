@@ -47,15 +47,30 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from superb.common.checkpoint import load_kind, restore_arrays, save_checkpoint
+from superb.common.checkpoint import (
+    load_model_file,
+    read_user_metadata,
+    restore_arrays,
+    save_model_file,
+)
 from superb.common.checks import is_int, is_real
-from superb.errors import DataError, SuperbError
+from superb.common.networks import (
+    bounded_log_std,
+    dense_stack,
+    gaussian_log_prob,
+    sample_gaussian,
+)
+from superb.common.normalization import mean_std
+from superb.common.training import scan_updates
+from superb.errors import SuperbError
 
 __all__ = [
     "LOSSES",
     "PolicyConfig",
     "PolicyModel",
+    "TrainState",
     "act",
+    "create",
     "load_policy",
     "log_prob",
     "policy_std",
@@ -64,12 +79,11 @@ __all__ = [
     "save_policy",
     "top_fraction_mask",
     "train_policy",
+    "update",
 ]
 
 LOSSES: tuple[str, ...] = ("gaussian", "mse")
 CHECKPOINT_KIND = "superb-policy-v1"
-_LOG_2PI = math.log(2.0 * math.pi)
-_MIN_STD = 1e-6  # a feature with a smaller spread is constant: it is centred, not scaled
 
 
 # ---------------------------------------------------------------------------- configuration
@@ -146,9 +160,7 @@ class _MLP(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
-        for width in self.hidden:
-            x = nn.relu(nn.Dense(width)(x))
-        mean = nn.Dense(self.act_dim)(x)
+        mean = dense_stack(x, self.hidden, self.act_dim)
         raw_log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
         return mean, raw_log_std
 
@@ -157,8 +169,8 @@ class _MLP(nn.Module):
 class PolicyModel:
     """A trained policy: parameters, normalisation statistics and its (static) config.
 
-    ``loss_history[e]`` is the mean minibatch loss of epoch ``e`` (NLL per sample summed over
-    action dimensions for ``gaussian``, mean squared error for ``mse``).
+    Training history is not part of the model (a growing leaf would make every jitted call
+    with a newer model compile again): :func:`train_policy` reports it through ``log``.
     """
 
     params: Any
@@ -166,7 +178,6 @@ class PolicyModel:
     obs_std: jax.Array
     ret_mean: jax.Array
     ret_std: jax.Array
-    loss_history: jax.Array
     config: PolicyConfig = struct.field(pytree_node=False)
 
     @property
@@ -182,17 +193,11 @@ def _module(config: PolicyConfig, act_dim: int) -> _MLP:
     return _MLP(hidden=config.hidden, act_dim=act_dim)
 
 
-def _bounded_log_std(raw: jax.Array, low: float, high: float) -> jax.Array:
-    """Soft clamp to [low, high]: about the identity inside, smooth at the bounds."""
-    upper = high - jax.nn.softplus(high - raw)
-    return low + jax.nn.softplus(upper - low)
-
-
 def _log_std(params: Any, config: PolicyConfig) -> jax.Array:
     raw = params["params"]["log_std"]
     if config.loss == "mse":
         return jnp.zeros_like(raw)
-    return _bounded_log_std(raw, config.log_std_min, config.log_std_max)
+    return bounded_log_std(raw, config.log_std_min, config.log_std_max)
 
 
 def _policy_inputs(
@@ -215,17 +220,11 @@ def _policy_inputs(
 _policy_inputs_jit = jax.jit(_policy_inputs, static_argnames="conditioned")
 
 
-def _gaussian_nll(mean: jax.Array, log_std: jax.Array, actions: jax.Array) -> jax.Array:
-    """Per-sample negative log-density of a diagonal Gaussian (summed over dimensions)."""
-    z = (actions - mean) * jnp.exp(-log_std)
-    return jnp.sum(0.5 * jnp.square(z) + log_std + 0.5 * _LOG_2PI, axis=-1)
-
-
 def _loss(params: Any, inputs: jax.Array, actions: jax.Array, config: PolicyConfig) -> jax.Array:
     mean, _ = _module(config, actions.shape[1]).apply(params, inputs)
     if config.loss == "mse":
         return jnp.mean(jnp.square(mean - actions))
-    return jnp.mean(_gaussian_nll(mean, _log_std(params, config), actions))
+    return jnp.mean(-gaussian_log_prob(mean, _log_std(params, config), actions))
 
 
 # ---------------------------------------------------------------------------- training
@@ -246,14 +245,40 @@ def _init_params(config: PolicyConfig, key: jax.Array, in_dim: int, act_dim: int
     return _module(config, act_dim).init(key, jnp.zeros((1, in_dim), jnp.float32))
 
 
+@struct.dataclass
+class TrainState:
+    """What training updates: the parameters and the AdamW state."""
+
+    params: Any
+    opt_state: Any
+
+
+def create(config: PolicyConfig, key: jax.Array, in_dim: int, act_dim: int) -> TrainState:
+    """Fresh parameters for inputs of width ``in_dim`` (state, plus 1 when conditioned)."""
+    params = _init_params(config, key, in_dim, act_dim)
+    return TrainState(params, _optimizer(config).init(params))
+
+
+def _update(
+    state: TrainState, batch: dict[str, jax.Array], config: PolicyConfig
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    loss, grads = jax.value_and_grad(_loss)(state.params, batch["inputs"], batch["actions"], config)
+    updates, opt_state = _optimizer(config).update(grads, state.opt_state, state.params)
+    return TrainState(optax.apply_updates(state.params, updates), opt_state), {"loss": loss}
+
+
+update = jax.jit(_update, static_argnames="config")
+update.__doc__ = """One AdamW step on a minibatch of normalised inputs and actions,
+``{"inputs": (B, in_dim), "actions": (B, act_dim)}``: ``(new state, {"loss": ...})``."""
+
+
 @functools.partial(
     jax.jit,
     static_argnames=("config", "batch_size", "steps"),
-    donate_argnames=("params", "opt_state"),
+    donate_argnames=("state",),
 )
 def _train_epoch(
-    params: Any,
-    opt_state: Any,
+    state: TrainState,
     inputs: jax.Array,
     actions: jax.Array,
     key: jax.Array,
@@ -261,42 +286,38 @@ def _train_epoch(
     config: PolicyConfig,
     batch_size: int,
     steps: int,
-) -> tuple[Any, Any, jax.Array]:
-    """One epoch: a fresh permutation, then ``steps`` AdamW steps in one ``lax.scan``."""
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    """One epoch: a fresh permutation, then ``steps`` updates in one ``lax.scan``."""
     order = jax.random.permutation(key, inputs.shape[0])[: steps * batch_size]
-    optimizer = _optimizer(config)
 
-    def step(carry: tuple[Any, Any], index: jax.Array) -> tuple[tuple[Any, Any], jax.Array]:
-        params, opt_state = carry
-        loss, grads = jax.value_and_grad(_loss)(params, inputs[index], actions[index], config)
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state), loss
+    def step(state: TrainState, index: jax.Array) -> tuple[TrainState, dict[str, jax.Array]]:
+        return _update(state, {"inputs": inputs[index], "actions": actions[index]}, config)
 
-    (params, opt_state), losses = jax.lax.scan(
-        step, (params, opt_state), order.reshape(steps, batch_size)
-    )
-    return params, opt_state, jnp.mean(losses)
+    return scan_updates(step, state, order.reshape(steps, batch_size))
 
 
 def top_fraction_mask(
-    episode_ids: np.ndarray, episode_returns: np.ndarray, fraction: float
+    trajectory_ids: np.ndarray, trajectory_scores: np.ndarray, fraction: float
 ) -> np.ndarray:
-    """Per-step mask of the steps that belong to the top ``fraction`` of trajectories by return.
+    """Per-step mask of the steps that belong to the top ``fraction`` of trajectories by score.
 
-    ``episode_ids[i]`` is the episode of step ``i``, an index into ``episode_returns`` (one
-    return per episode, as ``Trajectories.episode_ids`` numbers them). Only episodes with at
-    least one step are ranked; ``ceil(fraction * n)`` of the ``n`` of them are kept, at least
-    one. Ties go to the lower episode index, so the result is deterministic.
+    ``trajectory_ids[i]`` is the trajectory of step ``i``, an index into ``trajectory_scores``
+    (one score per trajectory, e.g. its discounted return, as
+    :func:`superb.pipeline.stages.trajectory_scores` gives). Only trajectories with at least
+    one step are ranked; ``ceil(fraction * n)`` of the ``n`` of them are kept, at least one.
+    Ties go to the lower index, so the result is deterministic.
     """
-    ids = np.asarray(episode_ids)
-    returns = np.asarray(episode_returns, dtype=np.float64)
+    ids = np.asarray(trajectory_ids)
+    returns = np.asarray(trajectory_scores, dtype=np.float64)
     if ids.ndim != 1 or not (np.issubdtype(ids.dtype, np.integer) or ids.size == 0):
-        raise SuperbError(f"episode_ids must be a 1-D integer array, got {ids.dtype} {ids.shape}")
+        raise SuperbError(
+            f"trajectory_ids must be a 1-D integer array, got {ids.dtype} {ids.shape}"
+        )
     if returns.ndim != 1 or not np.isfinite(returns).all():
-        raise SuperbError("episode_returns must be a 1-D array of finite numbers")
+        raise SuperbError("trajectory_scores must be a 1-D array of finite numbers")
     if ids.size and (ids.min() < 0 or ids.max() >= returns.shape[0]):
         raise SuperbError(
-            f"episode_ids must lie in [0, {returns.shape[0]}), found {ids.min()}..{ids.max()}"
+            f"trajectory_ids must lie in [0, {returns.shape[0]}), found {ids.min()}..{ids.max()}"
         )
     if not (is_real(fraction) and 0 < fraction <= 1):
         raise SuperbError(f"fraction must be in (0, 1], got {fraction!r}")
@@ -323,13 +344,6 @@ def _as_float_array(name: str, array: Any, ndim: int) -> np.ndarray:
     return array.astype(np.float64, copy=False)
 
 
-def _mean_std(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and std over the first axis (float64), a too-small std replaced by 1."""
-    mean = x.mean(axis=0)
-    std = x.std(axis=0)
-    return mean, np.where(std > _MIN_STD, std, 1.0)
-
-
 def train_policy(
     observations: np.ndarray,
     actions: np.ndarray,
@@ -337,21 +351,23 @@ def train_policy(
     config: PolicyConfig,
     seed: int,
     *,
-    episode_ids: np.ndarray | None = None,
-    episode_returns: np.ndarray | None = None,
+    trajectory_ids: np.ndarray | None = None,
+    trajectory_scores: np.ndarray | None = None,
     progress: bool = False,
     on_epoch: Callable[[int, PolicyModel], None] | None = None,
     every: int = 0,
+    log: Callable[[int, dict[str, float]], None] | None = None,
 ) -> PolicyModel:
     """Fit p(a | s, g) by maximum likelihood (or MSE) on the steps ``(s, a, g)``.
 
     ``observations`` (N, obs_dim), ``actions`` (N, act_dim), ``returns`` (N,) the per-step
     return label (unused and may be None when ``config.conditioned`` is False). With
-    ``config.filter_top_fraction`` set, ``episode_ids``/``episode_returns`` select the steps
-    to train on (:func:`top_fraction_mask`), and normalisation statistics are those of the
-    selected steps. Returns the trained model; ``model.loss_history`` holds per-epoch losses.
-    With ``every > 0``, ``on_epoch(epochs_done, model_so_far)`` is called every ``every``
-    epochs (for periodic evaluation); it must not keep the model beyond the call.
+    ``config.filter_top_fraction`` set, ``trajectory_ids``/``trajectory_scores`` select the
+    steps to train on (:func:`top_fraction_mask`), and normalisation statistics are those of
+    the selected steps. ``log(epoch, {"loss": mean minibatch loss})`` is called after every
+    epoch (NLL per sample summed over action dimensions for ``gaussian``, mean squared error
+    for ``mse``). With ``every > 0``, ``on_epoch(epochs_done, model_so_far)`` is called every
+    ``every`` epochs (for periodic evaluation); it must not keep the model beyond the call.
     """
     if not isinstance(config, PolicyConfig):
         raise SuperbError(f"config must be a PolicyConfig, got {type(config).__name__}")
@@ -374,16 +390,18 @@ def train_policy(
         rets = np.zeros(n)
 
     if config.filter_top_fraction is not None:
-        if episode_ids is None or episode_returns is None:
-            raise SuperbError("filter_top_fraction needs episode_ids and episode_returns")
-        if np.shape(episode_ids) != (n,):
-            raise SuperbError(f"episode_ids must have shape ({n},), got {np.shape(episode_ids)}")
-        keep = top_fraction_mask(episode_ids, episode_returns, config.filter_top_fraction)
+        if trajectory_ids is None or trajectory_scores is None:
+            raise SuperbError("filter_top_fraction needs trajectory_ids and trajectory_scores")
+        if np.shape(trajectory_ids) != (n,):
+            raise SuperbError(
+                f"trajectory_ids must have shape ({n},), got {np.shape(trajectory_ids)}"
+            )
+        keep = top_fraction_mask(trajectory_ids, trajectory_scores, config.filter_top_fraction)
         obs, acts, rets = obs[keep], acts[keep], rets[keep]
         n = obs.shape[0]
 
-    obs_mean, obs_std = _mean_std(obs)
-    ret_mean, ret_std = _mean_std(rets[:, None])
+    obs_mean, obs_std = mean_std(obs)
+    ret_mean, ret_std = mean_std(rets[:, None])
     stats = {
         "obs_mean": jnp.asarray(obs_mean, jnp.float32),
         "obs_std": jnp.asarray(obs_std, jnp.float32),
@@ -401,15 +419,12 @@ def train_policy(
     batch_size = min(config.batch_size, n)
     steps = n // batch_size
     init_key, shuffle_key = jax.random.split(jax.random.key(seed))
-    params = _init_params(config, init_key, inputs.shape[1], targets.shape[1])
-    opt_state = _optimizer(config).init(params)
+    state = create(config, init_key, inputs.shape[1], targets.shape[1])
 
-    history = []
     bar = tqdm(range(config.epochs), desc="policy", unit="epoch", disable=not progress)
     for epoch in bar:
-        params, opt_state, loss = _train_epoch(
-            params,
-            opt_state,
+        state, info = _train_epoch(
+            state,
             inputs,
             targets,
             jax.random.fold_in(shuffle_key, epoch),
@@ -417,21 +432,15 @@ def train_policy(
             batch_size=batch_size,
             steps=steps,
         )
-        history.append(loss)
-        if progress:
-            bar.set_postfix(loss=f"{float(loss):.4f}")
+        if log is not None or progress:
+            loss = float(info["loss"])
+            if log is not None:
+                log(epoch + 1, {"loss": loss})
+            bar.set_postfix(loss=f"{loss:.4f}")
         if on_epoch is not None and every > 0 and (epoch + 1) % every == 0:
-            on_epoch(
-                epoch + 1,
-                PolicyModel(params=params, loss_history=jnp.stack(history), config=config, **stats),
-            )
+            on_epoch(epoch + 1, PolicyModel(params=state.params, config=config, **stats))
     bar.close()
-    return PolicyModel(
-        params=params,
-        loss_history=jnp.stack(history),
-        config=config,
-        **stats,
-    )
+    return PolicyModel(params=state.params, config=config, **stats)
 
 
 # ---------------------------------------------------------------------------- inference
@@ -469,7 +478,7 @@ def _log_prob(
     model: PolicyModel, observations: jax.Array, actions: jax.Array, targets: jax.Array | None
 ) -> jax.Array:
     mean, log_std = _mean_and_log_std(model, observations, targets)
-    return -_gaussian_nll(mean, log_std, actions)
+    return gaussian_log_prob(mean, log_std, actions)
 
 
 def _batch_inputs(
@@ -519,10 +528,8 @@ def sample_actions(
         raise SuperbError("an mse policy has no action distribution to sample; use mean actions")
     obs, tgt, single = _batch_inputs(model, observations, targets)
     mean, log_std = _distribution(model, obs, tgt)
-    mean, std = np.asarray(mean, np.float64), np.exp(np.asarray(log_std, np.float64))
-    actions = mean + std * rng.standard_normal(mean.shape)
-    bound = model.config.action_bound
-    actions = (actions if bound is None else np.clip(actions, -bound, bound)).astype(np.float32)
+    std = np.exp(np.asarray(log_std, np.float64))
+    actions = sample_gaussian(mean, std, rng, model.config.action_bound)
     return actions[0] if single else actions
 
 
@@ -556,35 +563,28 @@ def save_policy(
         "obs_std": model.obs_std,
         "ret_mean": model.ret_mean,
         "ret_std": model.ret_std,
-        "loss_history": model.loss_history,
     }
-    info = {
-        "kind": CHECKPOINT_KIND,
-        "config": model.config.to_json(),
-        "obs_dim": model.obs_dim,
-        "act_dim": model.act_dim,
-        "user": metadata or {},
-    }
-    save_checkpoint(path, jax.device_get(state), info)
-
-
-def _read(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
-    return load_kind(path, CHECKPOINT_KIND)
+    save_model_file(
+        path,
+        CHECKPOINT_KIND,
+        state,
+        model.config.to_json(),
+        metadata,
+        obs_dim=model.obs_dim,
+        act_dim=model.act_dim,
+    )
 
 
 def read_policy_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The user metadata stored by :func:`save_policy`."""
-    return _read(path)[1]["user"]
+    return read_user_metadata(path, CHECKPOINT_KIND)
 
 
 def load_policy(path: str | os.PathLike[str]) -> PolicyModel:
     """Read a policy written by :func:`save_policy`; the file holds everything needed."""
-    state, info = _read(path)
-    try:
-        config = PolicyConfig(**info["config"])
-        obs_dim, act_dim = int(info["obs_dim"]), int(info["act_dim"])
-    except (KeyError, TypeError, ValueError, SuperbError) as error:
-        raise DataError("config", f"invalid policy config: {error}", str(path)) from None
+    state, config, (obs_dim, act_dim) = load_model_file(
+        path, CHECKPOINT_KIND, lambda fields: PolicyConfig(**fields), "obs_dim", "act_dim"
+    )
     in_dim = obs_dim + int(config.conditioned)
     expected = jax.eval_shape(lambda: _init_params(config, jax.random.key(0), in_dim, act_dim))
     shapes = {
@@ -594,6 +594,4 @@ def load_policy(path: str | os.PathLike[str]) -> PolicyModel:
         "ret_mean": (),
         "ret_std": (),
     }
-    restored = restore_arrays(state, shapes, path)
-    history = np.asarray(state.get("loss_history", np.zeros(0)), dtype=np.float32)
-    return PolicyModel(loss_history=jnp.asarray(history), config=config, **restored)
+    return PolicyModel(config=config, **restore_arrays(state, shapes, path))

@@ -15,9 +15,18 @@ import numpy as np
 from flax import serialization
 
 from superb.common.atomic import write_bytes
-from superb.errors import DataError
+from superb.errors import DataError, SuperbError
 
-__all__ = ["checked_float32", "load_checkpoint", "load_kind", "restore_arrays", "save_checkpoint"]
+__all__ = [
+    "checked_float32",
+    "load_checkpoint",
+    "load_kind",
+    "load_model_file",
+    "read_user_metadata",
+    "restore_arrays",
+    "save_checkpoint",
+    "save_model_file",
+]
 
 FORMAT = "superb-checkpoint-v1"
 
@@ -110,3 +119,41 @@ def restore_arrays(
         raise DataError(
             "state", f"parameters do not match the config: {error}", str(path)
         ) from None
+
+
+def save_model_file(
+    path: str | os.PathLike[str],
+    kind: str,
+    state: Any,
+    config: dict[str, Any],
+    metadata: dict[str, Any] | None = None,
+    **facts: Any,
+) -> None:
+    """Write a trained model of ``kind``: its arrays, its config (JSON), facts such as
+    ``obs_dim`` and the caller's JSON-able metadata (``user``)."""
+    import jax
+
+    info = {"kind": kind, "config": config, **facts, "user": metadata or {}}
+    save_checkpoint(path, jax.device_get(state), info)
+
+
+def load_model_file(
+    path: str | os.PathLike[str], kind: str, build_config: Any, *facts: str
+) -> tuple[dict[str, Any], Any, list[int]]:
+    """Read a :func:`save_model_file` file: ``(state, config, [int(fact) for fact in facts])``.
+
+    ``build_config(fields)`` rebuilds the config; a bad config or fact is a :class:`DataError`.
+    """
+    state, info = load_kind(path, kind)
+    try:
+        config = build_config(info["config"])
+        values = [int(info[name]) for name in facts]
+    except (KeyError, TypeError, ValueError, SuperbError) as error:
+        raise DataError("config", f"invalid {kind} config: {error}", str(path)) from None
+    return state, config, values
+
+
+def read_user_metadata(path: str | os.PathLike[str], kind: str) -> dict[str, Any]:
+    """The caller's metadata stored by :func:`save_model_file`."""
+    user = load_kind(path, kind)[1].get("user", {})
+    return user if isinstance(user, dict) else {}

@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from superb.common.seeding import stage_seed
 from superb.core.returns import (
     backward_induction,
     check_gamma,
@@ -49,7 +50,6 @@ __all__ = [
     "policy_training_labels",
     "relabel",
     "run_superb",
-    "stage_seed",
 ]
 
 EndRule = Literal["paper", "bootstrap"]
@@ -198,11 +198,6 @@ class SuperbResult:
         return len(self.labels) - 1
 
 
-def stage_seed(seed: int, *stage: int) -> int:
-    """An independent 31-bit seed for a pipeline stage, derived from the run's seed."""
-    return int(np.random.SeedSequence([seed, *stage]).generate_state(1)[0] >> 1)
-
-
 def run_superb(
     data: Trajectories,
     setup: LabelSetup,
@@ -217,6 +212,7 @@ def run_superb(
     progress: bool = False,
     load_model: Callable[[int], Any] | None = None,
     save_model: Callable[[int, Any], None] | None = None,
+    log: Callable[[int, int, dict[str, float]], None] | None = None,
 ) -> SuperbResult:
     """Algorithm 1: ``iterations`` rounds of (fresh QRN on the current labels, propose a
     label for every successor state, relabel, keep only the newest labels).
@@ -227,6 +223,7 @@ def run_superb(
     ``iterations + 1`` entries; otherwise ``iterations``. ``load_model(n)`` and
     ``save_model(n, model)`` let a caller checkpoint the QRNs: a loaded model replaces training
     (labels follow from models exactly, so a resumed run gives the same labels).
+    ``log(n, epoch, info)`` receives the training loss of fit ``n`` after every epoch.
     """
     from superb.core.qrn import propose_labels, train_qrn
 
@@ -252,7 +249,12 @@ def run_superb(
         model = load_model(n) if load_model is not None else None
         if model is None:
             model = train_qrn(
-                observations, labels[-1], qrn_config, stage_seed(seed, 1, n), progress=progress
+                observations,
+                labels[-1],
+                qrn_config,
+                stage_seed(seed, 1, n),
+                progress=progress,
+                log=None if log is None else (lambda epoch, info, n=n: log(n, epoch, info)),
             )
             if save_model is not None:
                 save_model(n, model)

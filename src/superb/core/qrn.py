@@ -29,8 +29,6 @@ cross); :func:`predict_quantiles` returns them raw and :func:`aggregate_top_k` s
 from __future__ import annotations
 
 import dataclasses
-import itertools
-import math
 import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -45,6 +43,14 @@ from flax import struct
 
 from superb.common.checkpoint import checked_float32, load_kind, save_checkpoint
 from superb.common.checks import is_finite_real, is_int
+from superb.common.networks import (
+    ensemble_apply,
+    init_stacked_mlp,
+    stacked_mlp,
+    stacked_shapes,
+)
+from superb.common.normalization import mean_std
+from superb.common.training import scan_updates
 from superb.errors import DataError, SuperbError
 
 __all__ = [
@@ -65,7 +71,6 @@ __all__ = [
 ]
 
 AGGREGATES: tuple[str, ...] = ("mean", "min")
-STD_FLOOR = 1e-6
 CHECKPOINT_KIND = "superb-qrn-v1"
 
 Params = tuple[dict[str, jax.Array], ...]
@@ -191,31 +196,17 @@ def huber_quantile_loss(predictions: jax.Array, targets: jax.Array, kappa: float
 def init_params(key: jax.Array, obs_dim: int, config: QRNConfig) -> Params:
     """Fresh stacked parameters, PyTorch ``nn.Linear`` style (the paper's code is PyTorch):
     weights and biases uniform in ``+-1/sqrt(fan_in)``, independently per member."""
-    sizes = (obs_dim, *config.hidden, config.num_quantiles)
-    keys = jax.random.split(key, 2 * (len(sizes) - 1))
-    params = []
-    for layer, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
-        bound = 1.0 / math.sqrt(fan_in)
-        w = jax.random.uniform(
-            keys[2 * layer], (config.members, fan_in, fan_out), jnp.float32, -bound, bound
-        )
-        b = jax.random.uniform(
-            keys[2 * layer + 1], (config.members, fan_out), jnp.float32, -bound, bound
-        )
-        params.append({"w": w, "b": b})
-    return tuple(params)
+    return init_stacked_mlp(key, (obs_dim, *config.hidden, config.num_quantiles), config.members)
 
 
 def _mlp(params: Params, x: jax.Array) -> jax.Array:
     """One member: ``(B, obs_dim) -> (B, Q)`` on normalised values."""
-    for layer in params[:-1]:
-        x = jax.nn.relu(x @ layer["w"] + layer["b"])
-    return x @ params[-1]["w"] + params[-1]["b"]
+    return stacked_mlp(params, x)
 
 
 def ensemble_forward(params: Params, x: jax.Array) -> jax.Array:
     """All members on the same normalised inputs: ``(B, obs_dim) -> (members, B, Q)``."""
-    return jax.vmap(_mlp, in_axes=(0, None))(params, x)
+    return ensemble_apply(params, x)
 
 
 # ----------------------------------------------------------------------------- training
@@ -256,14 +247,8 @@ def _train_epoch(
         updates, opt_state = jax.vmap(tx.update)(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), loss
 
-    (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), order)
-    return params, opt_state, jnp.mean(losses, axis=0)
-
-
-def _moments(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    mean = values.mean(axis=0)
-    std = values.std(axis=0)
-    return mean, np.where(std < STD_FLOOR, 1.0, std)
+    (params, opt_state), losses = scan_updates(step, (params, opt_state), order)
+    return params, opt_state, losses
 
 
 def _clip_targets(labels: np.ndarray, config: QRNConfig) -> np.ndarray:
@@ -293,8 +278,11 @@ def train_qrn(
     seed: int,
     *,
     progress: bool = False,
+    log: Callable[[int, dict[str, float]], None] | None = None,
 ) -> QRNModel:
     """Train a freshly initialised ensemble on ``(observations (N, D), labels (N,))``.
+
+    ``log(epoch, {"loss": mean quantile loss over members})`` is called after every epoch.
 
     Each epoch every member sees ``N // batch_size`` minibatches of its own permutation (the
     remainder is dropped, different samples each epoch); ``batch_size`` is capped at ``N``.
@@ -313,8 +301,8 @@ def train_qrn(
         raise SuperbError(f"seed must be an int, got {seed!r}")
 
     y = _clip_targets(y, config)
-    obs_mean, obs_std = _moments(obs)
-    target_mean, target_std = _moments(y)
+    obs_mean, obs_std = mean_std(obs)
+    target_mean, target_std = mean_std(y)
     x = jnp.asarray(_normalise(obs, obs_mean, obs_std))
     t = jnp.asarray(((y - target_mean) / target_std).astype(np.float32))
 
@@ -341,8 +329,12 @@ def train_qrn(
             batch_size=batch_size,
             num_batches=num_batches,
         )
-        if bar is not None:
-            bar.set_postfix(loss=f"{float(jnp.mean(losses)):.4f}")
+        if log is not None or bar is not None:
+            loss = float(jnp.mean(losses))
+            if log is not None:
+                log(epoch + 1, {"loss": loss})
+            if bar is not None:
+                bar.set_postfix(loss=f"{loss:.4f}")
     return QRNModel(
         params=params,
         obs_mean=obs_mean,
@@ -559,6 +551,4 @@ _STAT_KEYS = ("obs_mean", "obs_std", "target_mean", "target_std")
 
 
 def _param_shapes(obs_dim: int, config: QRNConfig) -> list[tuple[tuple[int, ...], ...]]:
-    sizes = (obs_dim, *config.hidden, config.num_quantiles)
-    m = config.members
-    return [((m, i, o), (m, o)) for i, o in itertools.pairwise(sizes)]
+    return stacked_shapes((obs_dim, *config.hidden, config.num_quantiles), config.members)

@@ -28,6 +28,7 @@ __all__ = [
     "clip_labels",
     "floor_value",
     "return_to_go",
+    "scale_by_return_range",
     "transform_rewards",
 ]
 
@@ -132,3 +133,18 @@ def clip_labels(labels: np.ndarray, low: float = -np.inf, high: float = np.inf) 
     if low > high:
         raise SuperbError(f"clip range is empty: low {low} > high {high}")
     return np.clip(np.asarray(labels, dtype=np.float64), low, high)
+
+
+def scale_by_return_range(rewards: np.ndarray, trajectory_starts: np.ndarray) -> np.ndarray:
+    """IQL's reward normalisation for Gym locomotion: ``rewards * 1000 / (max R - min R)``,
+    where ``R`` is the undiscounted return of each trajectory (``trajectory_starts`` are the
+    boundaries, ending with the number of steps). All-equal returns leave the rewards as they
+    are (there is no range to scale by).
+    """
+    rewards = np.asarray(rewards, dtype=np.float64)
+    starts = np.asarray(trajectory_starts, dtype=np.int64)
+    if starts.ndim != 1 or starts.size < 2 or starts[0] != 0 or starts[-1] != rewards.size:
+        raise SuperbError("trajectory_starts must run from 0 to the number of steps")
+    returns = np.add.reduceat(rewards, starts[:-1])
+    spread = float(returns.max() - returns.min())
+    return rewards if spread <= 0.0 else rewards * (1000.0 / spread)

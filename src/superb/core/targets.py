@@ -12,13 +12,17 @@ reward ``r_t`` condition on what is left of it, ``g_{t+1} = (g_t - r_t) / gamma`
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
 from superb.common.checks import is_finite_real
 from superb.core.qrn import QRNModel, propose_labels
+from superb.core.returns import transform_rewards
 from superb.errors import SuperbError
 
-__all__ = ["dynamic_targets", "initial_static_targets", "static_target_update"]
+__all__ = ["TargetRule", "dynamic_targets", "initial_static_targets", "static_target_update"]
 
 
 def dynamic_targets(
@@ -60,3 +64,55 @@ def static_target_update(targets: np.ndarray, rewards: np.ndarray, gamma: float)
     if g.shape != r.shape:
         raise SuperbError(f"targets {g.shape} and rewards {r.shape} must have the same shape")
     return (g - r) / float(gamma)
+
+
+@dataclass(frozen=True)
+class TargetRule:
+    """How the conditioning return is chosen during an episode (None for BC)."""
+
+    kind: str  # "dynamic" | "static" | "none"
+    model: Any = None  # QRNModel for dynamic targets
+    delta: float = 0.0
+    aggregate: str = "mean"
+    top_k: int = 5
+    value: float = 0.0  # static start target
+    gamma: float = 1.0
+    reward_transform: str = "identity"
+    # Targets are clipped to the feasible returns [low, high]: with -1 rewards the static rule
+    # (g - r) / gamma grows past the best possible return 0, asking for the impossible.
+    low: float = -np.inf
+    high: float = np.inf
+
+    def initial(self, observations: np.ndarray) -> np.ndarray | None:
+        if self.kind == "none":
+            return None
+        if self.kind == "static":
+            return self._clip(np.full(len(observations), float(self.value)))
+        return self._dynamic(observations)
+
+    def _clip(self, targets: np.ndarray) -> np.ndarray:
+        return np.clip(targets, self.low, self.high)
+
+    def update(
+        self, targets: np.ndarray | None, observations: np.ndarray, rewards: np.ndarray
+    ) -> np.ndarray | None:
+        if self.kind == "none" or targets is None:
+            return None
+        if self.kind == "static":
+            return self._clip(
+                static_target_update(
+                    targets, transform_rewards(rewards, self.reward_transform), self.gamma
+                )
+            )
+        return self._dynamic(observations)
+
+    def _dynamic(self, observations: np.ndarray) -> np.ndarray:
+        return self._clip(
+            dynamic_targets(
+                self.model,
+                observations,
+                delta=self.delta,
+                aggregate=self.aggregate,
+                top_k=self.top_k,
+            )
+        )

@@ -13,10 +13,12 @@ with ``T + 1`` entries keep the first ``T`` (each accompanies the observation it
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +26,10 @@ from superb.data.trajectories import Trajectories
 from superb.errors import DataError, SuperbError
 
 __all__ = ["minari_root", "read_minari", "resolve_minari", "write_minari"]
+
+# Beside ``data/``: facts a Minari folder cannot say itself (``{"has_rewards": false}`` when
+# the rewards written are placeholder zeros).
+FACTS = "superb_facts.json"
 
 
 def minari_root() -> Path:
@@ -53,6 +59,33 @@ def _flat_observations(observations: object, source: str) -> np.ndarray:
     return array.reshape(array.shape[0], -1) if array.ndim == 1 else array
 
 
+def _check_minari_files(folder: Path, source: str) -> None:
+    """The folder's ``metadata.json`` parses and its data file is there (Minari itself fails
+    with a bare AssertionError or a message naming neither)."""
+    where = Path(source) if Path(source).is_dir() else folder
+    try:
+        metadata = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+    except OSError as error:
+        raise DataError(
+            "metadata.json", f"cannot read: {error.strerror or error}", str(folder)
+        ) from None
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise DataError("metadata.json", "not valid JSON", str(folder)) from None
+    if not isinstance(metadata, dict):
+        raise DataError("metadata.json", "must hold a JSON object", str(folder))
+    data_format = metadata.get("data_format", "hdf5")
+    if data_format == "hdf5":
+        data_file = folder / "main_data.hdf5"
+        if not data_file.is_file():
+            try:
+                field = str(data_file.relative_to(where))
+            except ValueError:
+                field, where = data_file.name, folder
+            raise DataError(
+                field, "missing: the Minari dataset has metadata.json but no data file", str(where)
+            )
+
+
 def read_minari(name_or_path: str | os.PathLike[str]) -> Trajectories:
     """Read a local Minari dataset into :class:`Trajectories`."""
     source = str(name_or_path)
@@ -63,6 +96,7 @@ def read_minari(name_or_path: str | os.PathLike[str]) -> Trajectories:
         raise DataError(
             "dataset", f"no local Minari dataset '{source}' (looked under {minari_root()})"
         )
+    _check_minari_files(folder, source)
     try:
         import minari
     except ImportError:
@@ -119,7 +153,8 @@ def read_minari(name_or_path: str | os.PathLike[str]) -> Trajectories:
             next_observations=np.concatenate(parts["next"]),
             episode_starts=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
             extras=extras,
-            metadata={"format": "minari", "source": str(folder)} | _superb_metadata(folder),
+            metadata={"format": "minari", "source": str(folder), "has_rewards": True}
+            | _superb_metadata(folder),
         )
     except DataError as error:
         raise error.with_source(str(folder)) from None
@@ -189,9 +224,18 @@ def write_minari(path: str | os.PathLike[str], data: Trajectories, dataset_id: s
         target.parent.mkdir(parents=True, exist_ok=True)
         if "superb" in data.metadata:
             (Path(tmp) / dataset_id / "superb_metadata.json").write_text(data.metadata["superb"])
+        if data.metadata.get("has_rewards") is False:  # the rewards are placeholder zeros
+            (Path(tmp) / dataset_id / FACTS).write_text(json.dumps({"has_rewards": False}))
         shutil.move(str(Path(tmp) / dataset_id), str(target))
 
 
-def _superb_metadata(folder: Path) -> dict[str, str]:
+def _superb_metadata(folder: Path) -> dict[str, Any]:
     path = folder.parent / "superb_metadata.json"
-    return {"superb": path.read_text()} if path.is_file() else {}
+    facts: dict[str, Any] = {"superb": path.read_text()} if path.is_file() else {}
+    try:
+        written = json.loads((folder.parent / FACTS).read_text())
+    except (OSError, ValueError):
+        return facts
+    if isinstance(written, dict) and written.get("has_rewards") is False:
+        facts["has_rewards"] = False
+    return facts

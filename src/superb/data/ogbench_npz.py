@@ -18,13 +18,16 @@ Loading never executes code from a file (``allow_pickle=False``).
 
 from __future__ import annotations
 
+import math
 import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from superb.common.atomic import atomic_path
+from superb.data.io import MAX_COMPRESSION_RATIO, human_bytes, read_head
 from superb.data.trajectories import Trajectories
 from superb.errors import DataError
 
@@ -34,27 +37,96 @@ RAW_KEYS = ("observations", "actions", "terminals")
 PER_STATE = ("qpos", "qvel", "button_states")
 
 
+NPY_MAGIC = b"\x93NUMPY"
+CHUNK = 1 << 20  # bytes read at a time: a member is never held twice in memory
+
+
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every ``.npy`` member of the archive, each checked before anything is allocated.
+
+    A member's header is trusted only as far as the archive backs it: its shape times its
+    item size must fit in the member, the member in the archive (at most
+    ``MAX_COMPRESSION_RATIO`` times its compressed size), so a corrupt header cannot make
+    numpy allocate terabytes. Object (pickled) members are refused, never unpickled.
+    """
+    head = read_head(path)
+    if head.startswith(NPY_MAGIC):
+        raise DataError(
+            "file",
+            "is a single .npy array, not an .npz archive of named arrays (np.savez writes one)",
+            str(path),
+        )
+    archive_size = path.stat().st_size
     try:
-        archive = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise DataError("file", "no such file", str(path)) from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError):
+        archive = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError):
         raise DataError(
             "file", "not a readable .npz archive (truncated or corrupt)", str(path)
         ) from None
     arrays = {}
     with archive:
-        for key in archive.files:
+        for info in archive.infolist():
+            if info.is_dir():
+                continue
+            key = info.filename.removesuffix(".npy")
             try:
-                arrays[key] = archive[key]
-            except ValueError:
-                raise DataError(
-                    key, "holds pickled Python objects; refusing to load them", str(path)
-                ) from None
-            except (OSError, zipfile.BadZipFile, EOFError):
-                raise DataError(key, "cannot be read (truncated file?)", str(path)) from None
+                arrays[key] = _read_member(archive, info, archive_size)
+            except _BadMember as bad:
+                raise DataError(key, str(bad), str(path)) from None
+            except (OSError, zipfile.BadZipFile, EOFError, zlib.error, NotImplementedError):
+                raise DataError(key, f"cannot be read: {CORRUPT}", str(path)) from None
     return arrays
+
+
+CORRUPT = "the archive member is truncated or corrupt"
+
+
+class _BadMember(Exception):
+    """Why a member cannot be loaded (the caller names the member and the file)."""
+
+
+def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, archive_size: int) -> np.ndarray:
+    stored = info.compress_type == zipfile.ZIP_STORED
+    if info.compress_size > archive_size or info.file_size > (
+        info.compress_size if stored else info.compress_size * MAX_COMPRESSION_RATIO
+    ):
+        raise _BadMember(f"{CORRUPT} (its sizes in the zip directory are impossible)")
+    with archive.open(info) as handle:
+        try:
+            version = np.lib.format.read_magic(handle)
+            if version == (1, 0):
+                shape, fortran_order, dtype = np.lib.format.read_array_header_1_0(handle)
+            elif version == (2, 0):
+                shape, fortran_order, dtype = np.lib.format.read_array_header_2_0(handle)
+            else:
+                raise _BadMember(f"uses .npy format version {version}, which is not supported")
+        except ValueError:
+            raise _BadMember("is not a .npy array (no valid .npy header)") from None
+        if dtype.hasobject:
+            raise _BadMember("holds pickled Python objects; refusing to load them")
+        count = math.prod(shape)
+        nbytes = count * dtype.itemsize
+        available = info.file_size - handle.tell()
+        what = f"shape {shape} of {dtype} ({human_bytes(nbytes)})"
+        if nbytes > available:
+            raise _BadMember(
+                f"{CORRUPT}: its header claims {what}, the member holds {human_bytes(available)}"
+            )
+        try:
+            flat = np.empty(count, dtype=dtype)
+        except (MemoryError, ValueError):
+            raise _BadMember(f"{what} does not fit in memory") from None
+        if nbytes:
+            buffer = memoryview(flat.view(np.uint8))
+            done = 0
+            while done < nbytes:
+                got = handle.readinto(buffer[done : done + CHUNK])
+                if not got:
+                    raise _BadMember(f"{CORRUPT}: it ends after {done} of {nbytes} bytes")
+                done += got
+    if fortran_order:
+        return flat.reshape(shape[::-1]).transpose()
+    return flat.reshape(shape)
 
 
 def read_ogbench(path: str | os.PathLike[str], *, require_rewards: bool = False) -> Trajectories:
@@ -87,6 +159,9 @@ def read_ogbench(path: str | os.PathLike[str], *, require_rewards: bool = False)
         ends = arrays["terminals"]
         if ends.dtype.kind not in "biuf" or not np.isin(ends, (0, 1)).all():
             raise DataError("terminals", "must be boolean or 0/1")
+        masks = arrays.get("masks")
+        if masks is not None:
+            _check_masks(masks)
         ends = ends.astype(bool)
         if not ends[-1]:
             raise DataError("terminals", "the last entry must end a trajectory")
@@ -117,11 +192,22 @@ def read_ogbench(path: str | os.PathLike[str], *, require_rewards: bool = False)
             metadata={"format": "ogbench", "source": str(path), "has_rewards": has_rewards}
             | ({"superb": str(superb)} if superb is not None else {}),
         )
-        if "masks" in arrays:  # written by this package: success states were terminal
-            data = data.terminate_at(arrays["masks"][keep] == 0)
+        if masks is not None:  # written by this package: success states were terminal
+            data = data.terminate_at(masks[keep] == 0)
     except DataError as error:
         raise error.with_source(str(path)) from None
     return data
+
+
+def _check_masks(masks: np.ndarray) -> None:
+    """``masks``: one 0/1 (or boolean) per entry, 0 where a success state ends the task."""
+    if masks.ndim != 1:
+        raise DataError("masks", f"must have rank 1 (one per entry), found shape {masks.shape}")
+    if masks.dtype.kind not in "biuf":
+        raise DataError("masks", f"must be boolean or 0/1, found dtype {masks.dtype}")
+    bad = np.flatnonzero((masks != 0) & (masks != 1))
+    if bad.size:
+        raise DataError("masks", f"must be boolean or 0/1, found {masks[bad[0]]} at entry {bad[0]}")
 
 
 def singletask_relabel(
@@ -154,6 +240,9 @@ def singletask_relabel(
 def write_ogbench(path: str | os.PathLike[str], data: Trajectories) -> None:
     """Write ``data`` in OGBench's raw layout (atomically), plus ``rewards`` and ``masks``.
 
+    Data without rewards (``metadata['has_rewards']`` False) is written without ``rewards``,
+    so that reading it back says so again.
+
     Each episode gets one more entry holding its last ``next_observation`` (the last
     observation when the data has none), a zero action and, for per-state extras, a copy of
     the last entry. ``masks`` is 0 on terminal steps that are not episode ends of the raw
@@ -180,6 +269,8 @@ def write_ogbench(path: str | os.PathLike[str], data: Trajectories) -> None:
         "rewards": spread(data.rewards, np.zeros(len(last), data.rewards.dtype)),
         "masks": spread((~data.terminals).astype(np.float32), np.ones(len(last), np.float32)),
     }
+    if data.metadata.get("has_rewards") is False:  # placeholder zeros: keep them absent
+        del arrays["rewards"]
     for key, value in data.extras.items():
         arrays[key] = spread(value, value[last])
     if "superb" in data.metadata:

@@ -32,23 +32,41 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
-def _check_numeric(name: str, array: np.ndarray, ranks: tuple[int, ...] | None) -> np.ndarray:
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_numeric(name: str, array: np.ndarray, ranks: tuple[int, ...]) -> np.ndarray:
     array = np.asarray(array)
     if array.dtype == object or not (
         np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
     ):
         raise DataError(name, f"must hold numbers, found dtype {array.dtype}")
-    if ranks is not None and array.ndim not in ranks:
+    if array.ndim not in ranks:
         wanted = " or ".join(str(r) for r in ranks)
+        if ranks == (2,):  # observations: one flat feature vector per step
+            hint = ": flatten image/array observations first" if array.ndim > 2 else ""
+            raise DataError(
+                name, f"must have rank 2 (steps, features), found shape {array.shape}{hint}"
+            )
         raise DataError(name, f"must have rank {wanted}, found shape {array.shape}")
-    if ranks is None and array.ndim < 2:
-        raise DataError(name, f"must have rank 2 or more (steps, ...), found shape {array.shape}")
-    if np.issubdtype(array.dtype, np.floating):
+    if array.ndim == 2 and array.shape[0] and not array.shape[1]:
+        raise DataError(name, f"has no features (shape {array.shape})")
+    if np.issubdtype(array.dtype, np.floating) and array.size:
         finite = np.isfinite(array)
         if not finite.all():
             bad = np.argwhere(~finite)[0]
             value = array[tuple(bad)]
             raise DataError(name, f"contains {value} at step {int(bad[0])}")
+        # Everything downstream computes in float32: a larger finite value overflows there
+        # (or, kept in float64, turns into absurd labels).
+        if array.dtype.itemsize > 4 and (array.max() > FLOAT32_MAX or array.min() < -FLOAT32_MAX):
+            bad = np.argwhere(np.abs(array) > FLOAT32_MAX)[0]
+            value = array[tuple(bad)]
+            raise DataError(
+                name,
+                f"has {value:.6g} at step {int(bad[0])}, beyond the float32 range "
+                f"(magnitude at most {FLOAT32_MAX:.6g})",
+            )
     return array
 
 
@@ -126,7 +144,7 @@ class Trajectories:
         example the final step of a D4RL file) is marked as a timeout: the data stops there,
         the environment did not. Raises :class:`DataError` naming the field and the problem.
         """
-        observations = _check_numeric("observations", observations, None)
+        observations = _check_numeric("observations", observations, (2,))
         n = observations.shape[0]
         if n == 0:
             raise DataError("observations", "the dataset is empty (0 steps)")
@@ -136,7 +154,7 @@ class Trajectories:
             rewards = rewards.astype(np.float64)
         fields = {"actions": actions, "rewards": rewards}
         if next_observations is not None:
-            next_observations = _check_numeric("next_observations", next_observations, None)
+            next_observations = _check_numeric("next_observations", next_observations, (2,))
             fields["next_observations"] = next_observations
             if next_observations.shape[1:] != observations.shape[1:]:
                 raise DataError(
@@ -293,11 +311,15 @@ class Trajectories:
         return replace(self, metadata={**self.metadata, **facts})
 
     def with_rewards(self, rewards: np.ndarray) -> Trajectories:
-        """The same data with other rewards (validated)."""
+        """The same data with other rewards (validated); ``metadata['has_rewards']`` is True."""
         rewards = _check_numeric("rewards", rewards, (1,))
         if rewards.shape[0] != self.num_steps:
             raise DataError("rewards", f"has {rewards.shape[0]} steps, expected {self.num_steps}")
-        return replace(self, rewards=rewards.astype(np.float64, copy=False))
+        return replace(
+            self,
+            rewards=rewards.astype(np.float64, copy=False),
+            metadata={**self.metadata, "has_rewards": True},
+        )
 
     def terminate_at(self, steps: np.ndarray) -> Trajectories:
         """Make every step in the boolean mask ``steps`` terminal, splitting episodes there.

@@ -113,11 +113,11 @@ def task_true_values(
     """For a single-task OGBench maze: the true value of every dataset state, the task's start
     position and its true value; None for other datasets. The maximum speed is the data's
     largest step."""
-    from superb.envs import registry
+    from superb.envs import make
 
     if getattr(spec, "task", None) is None or getattr(spec, "env", None) is None:
         return None
-    env = registry.make_env(spec)
+    env = make.make_env(spec)
     try:
         env.reset(seed=0)
         maze = env.unwrapped

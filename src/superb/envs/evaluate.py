@@ -17,72 +17,39 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from superb.core.returns import transform_rewards
 from superb.errors import SuperbError
 
-__all__ = ["EpisodeResults", "TargetRule", "evaluate_policy", "summarize"]
+__all__ = ["NO_TARGETS", "EpisodeResults", "Targets", "evaluate_policy", "summarize"]
 
 PolicyFn = Callable[[np.ndarray, np.ndarray | None], np.ndarray]
 
 
-@dataclass(frozen=True)
-class TargetRule:
-    """How the conditioning return is chosen during an episode (None for BC)."""
+class Targets(Protocol):
+    """What the evaluator needs of a target rule (:class:`superb.core.targets.TargetRule`)."""
 
-    kind: str  # "dynamic" | "static" | "none"
-    model: Any = None  # QRNModel for dynamic targets
-    delta: float = 0.0
-    aggregate: str = "mean"
-    top_k: int = 5
-    value: float = 0.0  # static start target
-    gamma: float = 1.0
-    reward_transform: str = "identity"
-    # Targets are clipped to the feasible returns [low, high]: with -1 rewards the static rule
-    # (g - r) / gamma grows past the best possible return 0, asking for the impossible.
-    low: float = -np.inf
-    high: float = np.inf
-
-    def initial(self, observations: np.ndarray) -> np.ndarray | None:
-        if self.kind == "none":
-            return None
-        if self.kind == "static":
-            return self._clip(np.full(len(observations), float(self.value)))
-        return self._dynamic(observations)
-
-    def _clip(self, targets: np.ndarray) -> np.ndarray:
-        return np.clip(targets, self.low, self.high)
+    def initial(self, observations: np.ndarray) -> np.ndarray | None: ...
 
     def update(
         self, targets: np.ndarray | None, observations: np.ndarray, rewards: np.ndarray
-    ) -> np.ndarray | None:
-        if self.kind == "none" or targets is None:
-            return None
-        if self.kind == "static":
-            from superb.core.targets import static_target_update
+    ) -> np.ndarray | None: ...
 
-            return self._clip(
-                static_target_update(
-                    targets, transform_rewards(rewards, self.reward_transform), self.gamma
-                )
-            )
-        return self._dynamic(observations)
 
-    def _dynamic(self, observations: np.ndarray) -> np.ndarray:
-        from superb.core.targets import dynamic_targets
+NO_TARGETS: Targets  # set below: the rule of policies that read no target (BC)
 
-        return self._clip(
-            dynamic_targets(
-                self.model,
-                observations,
-                delta=self.delta,
-                aggregate=self.aggregate,
-                top_k=self.top_k,
-            )
-        )
+
+class _NoTargets:
+    def initial(self, observations: np.ndarray) -> None:
+        return None
+
+    def update(self, targets: Any, observations: np.ndarray, rewards: np.ndarray) -> None:
+        return None
+
+
+NO_TARGETS = _NoTargets()
 
 
 @dataclass(frozen=True)
@@ -92,19 +59,6 @@ class EpisodeResults:
     final_distances: np.ndarray  # NaN where the env has no goal
     lengths: np.ndarray
     start_targets: np.ndarray  # the target each episode started with (NaN for BC)
-
-
-def _seed_position_noise(env: Any, seed: int) -> None:
-    """OGBench's mazes draw start-position noise from the global ``np.random``, so results
-    would depend on what ran before in the process; give each env its own seeded stream of
-    the same law instead."""
-    unwrapped = env.unwrapped
-    if hasattr(unwrapped, "add_noise") and hasattr(unwrapped, "_noise"):
-        from superb.data.generators.pointmaze import PositionNoise
-
-        noise = PositionNoise(unwrapped._noise * unwrapped._maze_unit / 4)
-        noise.rng = np.random.default_rng(seed)
-        unwrapped.add_noise = noise
 
 
 def _goal_distance(env: Any) -> float:
@@ -117,19 +71,18 @@ def _goal_distance(env: Any) -> float:
 
 def evaluate_policy(
     policy: PolicyFn,
-    targets: TargetRule,
-    make_env: Callable[[], Any],
+    targets: Targets,
+    make_env: Callable[[int], Any],
     episodes: int,
     *,
     seed: int = 0,
     progress: bool = False,
 ) -> EpisodeResults:
-    """Run ``episodes`` episodes in lockstep; env ``i`` is reset with seed ``seed + i``."""
+    """Run ``episodes`` episodes in lockstep; env ``i`` is ``make_env(seed + i)`` (an env whose
+    own randomness, e.g. start noise, is seeded by it) reset with seed ``seed + i``."""
     if episodes < 1:
         raise SuperbError(f"episodes must be >= 1, got {episodes}")
-    envs = [make_env() for _ in range(episodes)]
-    for i, env in enumerate(envs):
-        _seed_position_noise(env, seed + i)
+    envs = [make_env(seed + i) for i in range(episodes)]
     try:
         obs = np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(envs)])
         obs = obs.astype(np.float32)

@@ -35,7 +35,7 @@ def augment_dataset(
     from superb.data.io import write_dataset
     from superb.envs import registry
     from superb.pipeline.config import apply_overrides, config_to_dict, get_preset
-    from superb.pipeline.run import configured_superb, resolve_labels
+    from superb.pipeline.stages import configured_superb, resolve_labels
 
     if iterations < 1:
         raise SuperbError(f"--iterations must be >= 1, got {iterations}")

@@ -523,8 +523,10 @@ def run(
     import time
 
     from superb.pipeline.config import apply_overrides, config_from_dict, config_to_dict, get_preset
+    from superb.pipeline.plan import RunPlan
     from superb.pipeline.report import diagnostics_table, plot_all, results_table
-    from superb.pipeline.run import RunPlan, load_run_config, new_run_dir, run_experiment
+    from superb.pipeline.run import prepare_inputs, run_experiment
+    from superb.pipeline.rundir import load_run_config, new_run_dir
 
     _setup_logging(quiet, log_level)
     start = time.perf_counter()
@@ -532,6 +534,7 @@ def run(
         plan, config = load_run_config(resume)
         run_dir = resume
         typer.echo(f"Resuming {run_dir}")
+        inputs = prepare_inputs(plan, config, progress=not quiet)
     else:
         config = get_preset(preset)
         file_fields: dict[str, object] = {}
@@ -553,14 +556,22 @@ def run(
             seeds=parse_seeds(seeds),
             data_seed=data_seed,
             data_size=DEMO_SIZE if is_demo else data_size,
-            eval_episodes=episodes or (QUICK_EPISODES if preset == "quick" else 100),
+            eval_episodes=episodes
+            if episodes is not None
+            else (QUICK_EPISODES if preset == "quick" else 100),
             eval_every=eval_every,
         )
+        # the run directory is made only once the inputs are valid: no empty folders
+        inputs = prepare_inputs(plan, config, progress=not quiet)
         run_dir = new_run_dir(runs_dir, dataset)
         typer.echo(f"Run directory: {run_dir}")
     if preset == "quick" and resume is None and episodes is None:
         typer.echo(f"Quick preset: {plan.eval_episodes} evaluation episodes per policy.")
-    results = run_experiment(plan, config, run_dir, progress=not quiet)
+    typer.echo(
+        f"Dataset: {plan.dataset}, {inputs.data.num_steps:,} transitions in "
+        f"{inputs.data.num_episodes:,} episodes"
+    )
+    results = run_experiment(plan, config, run_dir, inputs=inputs, progress=not quiet)
     plots = plot_all([run_dir], run_dir / "plots")
     typer.echo("")
     typer.echo(results_table([results]))

@@ -18,6 +18,7 @@ import numpy as np
 from superb.common.atomic import atomic_path
 from superb.common.tables import markdown_table
 from superb.errors import SuperbError
+from superb.pipeline.columns import Column
 
 __all__ = ["load_results", "plot_all", "results_table"]
 
@@ -33,18 +34,14 @@ def load_results(run_dir: str | Path) -> dict[str, Any]:
 
 
 def _column_name(column: str) -> str:
-    from superb.pipeline.run import column_name
-
-    return column_name(column)
+    return Column.parse(column).name
 
 
 def _all_columns(results: list[dict[str, Any]]) -> list[str]:
     seen: list[str] = []
     for result in results:
         seen += [c for c in result["columns"] if c not in seen]
-    from superb.pipeline.run import column_order
-
-    return sorted(seen, key=column_order)
+    return sorted(seen, key=lambda key: Column.parse(key).order)
 
 
 def _values(result: dict[str, Any], column: str, which: str, key: str) -> np.ndarray:

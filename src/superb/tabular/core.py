@@ -100,8 +100,7 @@ def empirical_top_quantile_mean(
 
     Groups with no values get ``-inf`` (no proposal).
     """
-    if not 1 <= top_k <= num_quantiles:
-        raise SuperbError(f"top_k must be in 1..{num_quantiles}, got {top_k}")
+    _check_quantiles(num_quantiles, top_k)
     order = np.lexsort((values, groups))
     sorted_values = values[order]
     counts = np.bincount(groups, minlength=num_groups)
@@ -113,6 +112,13 @@ def empirical_top_quantile_mean(
     proposal = np.full(num_groups, -np.inf)
     proposal[present] = sorted_values[offsets[present, None] + ranks - 1].mean(axis=1)
     return proposal
+
+
+def _check_quantiles(num_quantiles: int, top_k: int) -> None:
+    if num_quantiles < 1:  # first: otherwise top_k's range reads "1..0"
+        raise SuperbError(f"num_quantiles must be >= 1, got {num_quantiles}")
+    if not 1 <= top_k <= num_quantiles:
+        raise SuperbError(f"top_k must be in 1..{num_quantiles}, got {top_k}")
 
 
 @dataclass(frozen=True)
@@ -134,6 +140,7 @@ def run_tabular_superb(
     """Algorithm 1 with the exact empirical return model."""
     if iterations < 0:
         raise SuperbError(f"iterations must be >= 0, got {iterations}")
+    _check_quantiles(num_quantiles, top_k)
     data = dataset.trajectories
     states = dataset.states
     num_states = len(dataset.state_names)

@@ -1,8 +1,9 @@
 """Read tabular datasets: rows ``(episode, state, action, reward)`` from CSV or JSON.
 
-CSV: a header line naming the columns (any order, extra columns ignored). JSON: a list of
-objects with those keys, or ``{"rows": [...]}``. Rows of one episode are contiguous and in
-time order; its last row ends in a terminal state. States and actions are any labels.
+CSV (UTF-8, with or without Excel's byte-order mark): a header line naming the columns (any
+order, extra columns ignored, none named twice). JSON: a list of objects with those keys, or
+``{"rows": [...]}``. Rows of one episode are contiguous and in time order; its last row ends
+in a terminal state. States and actions are any labels.
 """
 
 from __future__ import annotations
@@ -26,6 +27,13 @@ def _rows_from_csv(text: str) -> list[dict[str, object]]:
     if reader.fieldnames is None:
         raise DataError("rows", "the file is empty")
     fields = [f.strip() for f in reader.fieldnames]
+    first: dict[str, int] = {}
+    for i, name in enumerate(fields):
+        if name and name in first:  # DictReader would keep the last one without a word
+            raise DataError(
+                name, f"the header names this column twice (columns {first[name] + 1} and {i + 1})"
+            )
+        first.setdefault(name, i)
     for column in COLUMNS:
         if column not in fields:
             raise DataError(column, f"missing column (the header has: {', '.join(fields)})")
@@ -51,11 +59,19 @@ def read_tabular(path: str | os.PathLike[str]) -> TabularDataset:
     """Read and validate a tabular dataset; errors name the file, the field and the row."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as error:
-        raise DataError("file", f"cannot read: {error.strerror}", str(path)) from None
-    except UnicodeDecodeError:
-        raise DataError("file", "not a UTF-8 text file", str(path)) from None
+        raise DataError("file", f"cannot read: {error.strerror or error}", str(path)) from None
+    try:
+        text = raw.decode("utf-8-sig")  # Excel writes a byte-order mark first
+    except UnicodeDecodeError as error:
+        byte = raw[error.start : error.start + 1].hex()
+        line = raw.count(b"\n", 0, error.start) + 1
+        raise DataError(
+            "file",
+            f"not UTF-8 text (byte 0x{byte} on line {line}); save it as UTF-8",
+            str(path),
+        ) from None
     try:
         if not text.strip():
             raise DataError("rows", "the file is empty")

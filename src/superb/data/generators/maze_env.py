@@ -1,13 +1,46 @@
-"""Clean-up of the maze XML files that OGBench and Gymnasium-Robotics leave behind."""
+"""Two fixes to OGBench's and Gymnasium-Robotics' maze envs, used by the generators and by
+evaluation: seeded start/goal noise, and clean-up of the maze XML files they leave behind."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import tempfile
+from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["discard_maze_xml"]
+import numpy as np
+
+__all__ = ["PositionNoise", "discard_maze_xml", "seed_position_noise"]
+
+
+class PositionNoise:
+    """Replaces an OGBench maze's ``add_noise`` (global ``np.random``) with the same law,
+    U(-half_width, half_width) in x and y, drawn from its own generator ``rng``."""
+
+    def __init__(self, half_width: float) -> None:
+        self.half_width = half_width
+        self.rng: np.random.Generator = np.random.default_rng(0)
+
+    def __call__(self, xy: Sequence[float]) -> tuple[float, float]:
+        dx, dy = self.rng.uniform(-self.half_width, self.half_width, size=2)
+        return xy[0] + float(dx), xy[1] + float(dy)
+
+
+def seed_position_noise(env: Any, seed: int) -> PositionNoise | None:
+    """Give an OGBench maze env its own seeded start/goal noise; the noise object (None when
+    the env has no such noise).
+
+    OGBench's mazes draw that noise from the global ``np.random`` (``U(-noise, noise) *
+    maze_unit / 4``), so results would depend on what ran before in the process.
+    """
+    unwrapped = env.unwrapped
+    if not (hasattr(unwrapped, "add_noise") and hasattr(unwrapped, "_noise")):
+        return None
+    noise = PositionNoise(unwrapped._noise * unwrapped._maze_unit / 4)
+    noise.rng = np.random.default_rng(seed)
+    unwrapped.add_noise = noise
+    return noise
 
 
 def discard_maze_xml(env: Any) -> Any:

@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 
 from superb.data.generators._checks import require_choice, require_int, require_noise
-from superb.data.generators.maze_env import discard_maze_xml
+from superb.data.generators.maze_env import discard_maze_xml, seed_position_noise
 
 __all__ = [
     "ACTION_NOISE",
@@ -249,18 +249,6 @@ def make_pointmaze_env(maze: str, max_episode_steps: int) -> Any:
     return discard_maze_xml(env)
 
 
-class PositionNoise:
-    """Replaces the env's ``add_noise`` (global ``np.random``) with the same law, seeded."""
-
-    def __init__(self, half_width: float) -> None:
-        self.half_width = half_width
-        self.rng: np.random.Generator = np.random.default_rng(0)
-
-    def __call__(self, xy: Sequence[float]) -> tuple[float, float]:
-        dx, dy = self.rng.uniform(-self.half_width, self.half_width, size=2)
-        return xy[0] + float(dx), xy[1] + float(dy)
-
-
 class _Collector:
     """One env plus the cached oracle; generates episodes from given generators."""
 
@@ -269,10 +257,9 @@ class _Collector:
         self.steps = max_episode_steps
         self.noise = noise
         self.env = make_pointmaze_env(maze, max_episode_steps)
-        unwrapped = self.env.unwrapped
-        # OGBench's add_noise: U(-noise, noise) * maze_unit / 4 in x and y.
-        self.position_noise = PositionNoise(unwrapped._noise * unwrapped._maze_unit / 4)
-        unwrapped.add_noise = self.position_noise
+        noise_ = seed_position_noise(self.env, 0)
+        assert noise_ is not None, "OGBench point mazes have start/goal noise"
+        self.position_noise = noise_
         self.oracle = OracleSubgoal(self.env)
         self.all_cells, self.vertex_cells = maze_cells(self.oracle.maze_map)
 

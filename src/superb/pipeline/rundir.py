@@ -1,0 +1,84 @@
+"""The run directory: its name, the resolved config it is bound to, and resume checks."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict
+from datetime import datetime
+from pathlib import Path
+
+from superb.common.atomic import write_text
+from superb.errors import SuperbError
+from superb.pipeline.config import SuperbConfig, config_from_dict, config_to_dict
+from superb.pipeline.plan import RunPlan
+
+__all__ = ["config_digest", "load_run_config", "new_run_dir", "save_run_config"]
+
+
+def new_run_dir(root: Path, dataset: str) -> Path:
+    """A fresh ``root/<timestamp>-<dataset>`` folder (suffixed when the name is taken)."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in Path(dataset).name)
+    path = root / f"{stamp}-{safe}"
+    suffix = 1
+    while path.exists():
+        suffix += 1
+        path = root / f"{stamp}-{safe}-{suffix}"
+    path.mkdir(parents=True)
+    return path
+
+
+def _payload(plan: RunPlan, config: SuperbConfig) -> dict[str, object]:
+    return {"plan": asdict(plan), "config": config_to_dict(config)}
+
+
+def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
+    """SHA-256 of the resolved plan and config (canonical JSON)."""
+    text = json.dumps(_payload(plan, config), sort_keys=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def save_run_config(run_dir: Path, plan: RunPlan, config: SuperbConfig) -> None:
+    """Write ``config.json``: the plan, the config and their digest (what --resume checks)."""
+    payload = {**_payload(plan, config), "digest": config_digest(plan, config)}
+    write_text(run_dir / "config.json", json.dumps(payload, indent=1, sort_keys=True))
+
+
+def load_run_config(run_dir: Path) -> tuple[RunPlan, SuperbConfig]:
+    """The plan and config a run directory was started with.
+
+    Refuses a ``config.json`` edited after the run began (its digest no longer matches):
+    finished stages were computed with the old settings, and resuming would mix the two.
+    """
+    path = run_dir / "config.json"
+    if not run_dir.is_dir():
+        raise SuperbError(f"{run_dir}: not a run directory (--resume takes a run's folder)")
+    try:
+        payload = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SuperbError(f"{path}: no such file: not a run directory") from None
+    except OSError as error:
+        raise SuperbError(f"{path}: cannot read: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise SuperbError(f"{path}: not UTF-8 text") from None
+    except json.JSONDecodeError as error:
+        raise SuperbError(f"{path}: not a valid run config ({error})") from None
+    try:
+        if not isinstance(payload, dict):
+            raise TypeError("the top level is not an object")
+        plan_fields = dict(payload["plan"])
+        for key in ("methods", "iterations", "seeds"):
+            plan_fields[key] = tuple(plan_fields[key])
+        plan, config = RunPlan(**plan_fields), config_from_dict(payload["config"])
+    except SuperbError as error:
+        raise SuperbError(f"{path}: {error}") from None
+    except (KeyError, TypeError, ValueError) as error:
+        raise SuperbError(f"{path}: not a valid run config ({error})") from None
+    stored = payload.get("digest")
+    if stored != config_digest(plan, config):
+        raise SuperbError(
+            f"{path}: field 'digest': the config was changed after the run started (or has no "
+            "digest); finished stages used the old settings: start a new run instead"
+        )
+    return plan, config

@@ -1,0 +1,453 @@
+"""The stages of ``superb run`` for one seed: labels, one policy per column, evaluation.
+
+Every stage writes its outputs into ``seed-S/`` of the run directory and is skipped on resume
+when its record exists and its checkpoint verifies; a damaged checkpoint is trained again.
+Every stage is deterministic given the seed, so a resumed run ends with an uninterrupted
+run's results.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from superb.common.atomic import atomic_path, write_text
+from superb.common.seeding import stage_seed
+from superb.core.augment import LabelSetup, SuperbResult, label_setup, run_superb
+from superb.core.targets import TargetRule
+from superb.errors import DataError
+from superb.pipeline.columns import Column
+from superb.pipeline.config import SuperbConfig
+from superb.pipeline.metrics import MetricsLog
+from superb.pipeline.plan import RunPlan
+
+__all__ = [
+    "Context",
+    "configured_superb",
+    "iql_stage",
+    "policy_stage",
+    "resolve_labels",
+    "superb_stage",
+    "trajectory_scores",
+]
+
+log = logging.getLogger("superb")
+
+
+@dataclass(frozen=True)
+class Context:
+    """Everything a seed's stages share."""
+
+    plan: RunPlan
+    config: SuperbConfig
+    run_dir: Path
+    data: Any  # Trajectories
+    spec: Any  # DatasetSpec | None
+    setup: LabelSetup
+    progress: bool
+    metrics: MetricsLog
+    truth: Any = None  # (true values, start xy, true start value) for single-task mazes
+
+
+def _seed_dir(ctx: Context, seed: int) -> Path:
+    path = ctx.run_dir / f"seed-{seed}"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _train_logger(ctx: Context, seed: int, column: str) -> Callable[[int, dict[str, float]], None]:
+    """A callback that logs one training record (``kind: train``) per call."""
+
+    def record(step: int, info: dict[str, float]) -> None:
+        values = {k: float(v) for k, v in info.items()}
+        ctx.metrics.add({"kind": "train", "seed": seed, "column": column, "step": step, **values})
+
+    return record
+
+
+# ---------------------------------------------------------------------------- labels
+def resolve_labels(config: SuperbConfig, spec: Any, data: Any) -> LabelSetup:
+    """The label setup: the config's choices, else the dataset's registry defaults.
+
+    Refuses a dataset that has no rewards (a raw goal-conditioned file read with zeros in
+    their place): labels of all-zero rewards would train silently on nothing.
+    """
+    if data.metadata.get("has_rewards") is False:
+        where = data.metadata.get("source") or data.metadata.get("dataset") or "the dataset"
+        raise DataError(
+            "rewards",
+            "the file has none (goal-conditioned data): use a single-task dataset "
+            "(e.g. NAME-singletask-task1) or add rewards",
+            str(where),
+        )
+    labels = config.labels
+    gamma = labels.gamma if labels.gamma is not None else (spec.gamma if spec else 0.99)
+    transform = labels.reward_transform
+    if transform == "auto":
+        transform = spec.reward_transform if spec else "identity"
+    return label_setup(
+        data, gamma=gamma, reward_transform=transform, end_rule=labels.end_rule, floor=labels.floor
+    )
+
+
+def undiscounted_setup(data: Any) -> LabelSetup:
+    """Table 2's "no reward transform and discounting": the stored rewards, gamma 1, the
+    paper's end-of-episode rule (gamma 1 has no finite floor to bootstrap with)."""
+    return label_setup(data, gamma=1.0, reward_transform="identity", end_rule="paper")
+
+
+def configured_superb(
+    data: Any,
+    setup: LabelSetup,
+    config: SuperbConfig,
+    iterations: int,
+    seed: int,
+    **options: Any,
+) -> SuperbResult:
+    """:func:`superb.core.augment.run_superb` with a config's QRN and proposal settings, seeded
+    from the run's seed the same way in ``superb run`` and ``superb augment``."""
+    return run_superb(
+        data,
+        setup,
+        config.qrn,
+        iterations=iterations,
+        aggregate=config.augment.aggregate,
+        top_k=config.augment.top_k,
+        clip_targets=config.labels.clip_targets,
+        seed=stage_seed(seed, 10),
+        **options,
+    )
+
+
+def _verified(path: Path, load: Callable[[Path], Any]) -> Any:
+    """The checkpoint at ``path`` when it exists and loads; None (and the file removed, with a
+    warning) when it is damaged, so that its stage is run again."""
+    if not path.exists():
+        return None
+    try:
+        return load(path)
+    except DataError as error:
+        log.warning("%s: damaged checkpoint (%s): training it again", path, error.problem)
+        path.unlink()
+        return None
+
+
+def superb_stage(ctx: Context, seed: int, iterations: int, variant: str = "") -> SuperbResult:
+    """Labels and QRNs for iterations 0..N (reusing verified QRN checkpoints on resume).
+
+    ``variant="undiscounted"`` is Table 2's ablation: its own run on :func:`undiscounted_setup`,
+    with its files named ``qrn-undiscounted-N.msgpack`` and ``labels-undiscounted.npz``.
+    """
+    from superb.core.qrn import load_qrn, save_qrn
+
+    folder = _seed_dir(ctx, seed)
+    prefix = f"qrn-{variant}-" if variant else "qrn-"
+    setup = undiscounted_setup(ctx.data) if variant == "undiscounted" else ctx.setup
+
+    def load_model(n: int) -> Any:
+        return _verified(folder / f"{prefix}{n}.msgpack", load_qrn)
+
+    def save_model(n: int, model: Any) -> None:
+        save_qrn(folder / f"{prefix}{n}.msgpack", model, {"iteration": n, "seed": seed})
+
+    def log_fit(n: int, epoch: int, info: dict[str, float]) -> None:
+        name = f"{prefix}{n}".removesuffix("-")
+        _train_logger(ctx, seed, name)(epoch, info)
+
+    result = configured_superb(
+        ctx.data,
+        setup,
+        ctx.config,
+        iterations,
+        seed,
+        progress=ctx.progress,
+        load_model=load_model,
+        save_model=save_model,
+        log=log_fit,
+    )
+    if not variant:
+        _add_diagnostics(ctx, result)
+    arrays = {f"labels_{n}": labels for n, labels in enumerate(result.labels)}
+    arrays["observations"] = np.asarray(ctx.data.observations)
+    if ctx.truth is not None and not variant:
+        arrays["true_values"] = ctx.truth[0]  # for the calibration plot
+    name = f"labels-{variant}.npz" if variant else "labels.npz"
+    with atomic_path(folder / name) as tmp, tmp.open("wb") as handle:
+        np.savez_compressed(handle, **arrays)
+    for n, stats in enumerate(result.statistics):
+        log.info("seed %d %slabels after iteration %d: %s", seed, variant, n, _fmt(stats))
+    return result
+
+
+def _add_diagnostics(ctx: Context, result: SuperbResult) -> None:
+    """Per iteration: calibration against the maze's true values, and the return model's
+    estimate (the dynamic target before delta) at the task's start state."""
+    from superb.core.qrn import propose_labels
+    from superb.envs.diagnostics import calibration
+
+    if ctx.truth is None:
+        return
+    values, start, start_value = ctx.truth
+    targets = ctx.config.targets
+    for n, stats in enumerate(result.statistics):
+        stats.update({f"true_{k}": v for k, v in calibration(result.labels[n], values).items()})
+        stats["true_value_at_start"] = start_value
+        if n < len(result.models):
+            estimate = propose_labels(
+                result.models[n], start[None], aggregate=targets.aggregate, top_k=targets.top_k
+            )
+            stats["model_estimate_at_start"] = float(estimate[0])
+        near = np.linalg.norm(np.asarray(ctx.data.observations)[:, :2] - start, axis=1) < 2.0
+        if near.any():
+            stats["best_label_near_start"] = float(result.labels[n][near].max())
+
+
+def _fmt(stats: dict[str, float]) -> str:
+    return ", ".join(f"{k} {v:.4g}" for k, v in stats.items())
+
+
+def trajectory_scores(data: Any, setup: LabelSetup) -> tuple[np.ndarray, np.ndarray]:
+    """``(trajectory id of every step, score of every trajectory)`` for %BC's ranking.
+
+    A trajectory is one as recorded, before success states split it into episodes, and its
+    score is the Monte-Carlo label (discounted return-to-go) at its first step, as CORL ranks
+    whole trajectories by discounted return. Summing rewards per episode instead would rank
+    the fragments a success split leaves: short timeout tails and one-step goal pieces.
+    """
+    from superb.core.augment import monte_carlo_labels
+
+    labels = monte_carlo_labels(data, setup)
+    starts = data.recorded_trajectory_starts[:-1]
+    return data.trajectory_ids, labels[starts]
+
+
+# ---------------------------------------------------------------------------- evaluation
+def _evaluator(ctx: Context, seed: int) -> Callable[..., dict[str, float]] | None:
+    from superb.envs.evaluate import evaluate_policy, summarize
+    from superb.envs.make import make_env
+    from superb.envs.scoring import normalized_score
+
+    spec = ctx.spec
+    if spec is None or spec.env is None:
+        return None
+
+    def run(policy: Callable[..., np.ndarray], targets: Any) -> dict[str, float]:
+        results = evaluate_policy(
+            policy,
+            targets,
+            lambda env_seed: make_env(spec, seed=env_seed),
+            ctx.plan.eval_episodes,
+            seed=stage_seed(seed, 20) % 1_000_000,
+            progress=ctx.progress,
+        )
+        return summarize(results, lambda ret, success: normalized_score(spec, ret, success))
+
+    return run
+
+
+def _target_rule(
+    ctx: Context, setup: LabelSetup, model: Any, labels: np.ndarray, static: bool
+) -> TargetRule:
+    cfg = ctx.config.targets
+    bounds = {"low": setup.floor, "high": setup.ceiling} if cfg.clip else {}
+    if cfg.rule == "dynamic" and not static:
+        return TargetRule(
+            "dynamic",
+            model=model,
+            delta=cfg.delta,
+            aggregate=cfg.aggregate,
+            top_k=cfg.top_k,
+            **bounds,
+        )
+    value = cfg.static_value if cfg.static_value is not None else float(np.max(labels))
+    return TargetRule(
+        "static",
+        value=value + cfg.delta,
+        gamma=setup.gamma,
+        reward_transform=setup.reward_transform,
+        **bounds,
+    )
+
+
+def _acting(
+    ctx: Context,
+    seed: int,
+    column: Column,
+    mean: Callable[[np.ndarray, np.ndarray | None], np.ndarray],
+    sample: Callable[[np.ndarray, np.ndarray | None, np.random.Generator], np.ndarray],
+) -> Callable[[np.ndarray, np.ndarray | None], np.ndarray]:
+    """The action function for one evaluation under ``evaluation.actions``: ``mean``, or
+    ``sample`` with a fresh generator seeded by (seed, column), so every evaluation reproduces."""
+    if ctx.config.evaluation.actions == "mean":
+        return mean
+    noise = np.random.default_rng(stage_seed(seed, 50, column.seed_index))
+    return lambda o, g: sample(o, g, noise)
+
+
+def _column_record(
+    column: Column, seed: int, evaluations: list[dict[str, Any]], seconds: float
+) -> dict[str, Any]:
+    """The finished column's record: every evaluation, the last, and the best by score (the
+    best is checkpoint selection on the test score: reported beside the last, never alone)."""
+    scores = [e["score"] for e in evaluations]
+    best = int(np.argmax(scores)) if scores else -1
+    return {
+        "column": column.key,
+        "seed": seed,
+        "last": evaluations[-1] if evaluations else None,
+        "best": evaluations[best] if evaluations else None,
+        "curve": evaluations,
+        "seconds": seconds,
+    }
+
+
+def _finished(ctx: Context, seed: int, column: Column, load: Callable[[Path], Any]) -> Any:
+    """The record of a finished column whose checkpoint verifies; None otherwise, after
+    dropping whatever a killed attempt logged, so that the column runs again from scratch."""
+    folder = _seed_dir(ctx, seed)
+    done = folder / f"{column.key}.json"
+    if done.exists() and _verified(folder / f"policy-{column.key}.msgpack", load) is not None:
+        return json.loads(done.read_text(encoding="utf-8"))
+    done.unlink(missing_ok=True)
+    ctx.metrics.discard(seed, column.key)
+    return None
+
+
+# ---------------------------------------------------------------------------- the columns
+def policy_stage(
+    ctx: Context, seed: int, column: Column, superb: SuperbResult | None
+) -> dict[str, Any]:
+    """Train one RvS-family column (BC, %BC, RvS, SB(n) and its variants) with periodic
+    evaluation; its record of evaluations."""
+    from superb.agents.rvs import act, load_policy, sample_actions, save_policy, train_policy
+    from superb.core.augment import policy_training_labels
+    from superb.envs.evaluate import NO_TARGETS
+
+    if (record := _finished(ctx, seed, column, load_policy)) is not None:
+        return record
+    folder = _seed_dir(ctx, seed)
+    policy_config = replace(
+        ctx.config.policy,
+        conditioned=column.conditioned,
+        filter_top_fraction=ctx.plan.pbc_fraction if column.kind == "pbc" else None,
+    )
+    evaluate = _evaluator(ctx, seed)
+    steps = np.arange(ctx.data.num_steps)
+    labels = None
+    targets: Any = NO_TARGETS
+    if column.conditioned:
+        assert superb is not None
+        keep = column.variant == "keep-original" or ctx.config.augment.keep_original
+        steps, labels = policy_training_labels(superb, column.label_iteration, keep)
+        model_labels = superb.labels[column.label_iteration]
+        targets = _target_rule(
+            ctx,
+            superb.setup,
+            superb.models[column.label_iteration],
+            model_labels,
+            static=column.variant == "static",
+        )
+    evaluations: list[dict[str, Any]] = []
+    start = time.perf_counter()
+
+    def on_epoch(epoch: int, model: Any) -> None:
+        if evaluate is None:
+            return
+        actions = _acting(
+            ctx,
+            seed,
+            column,
+            lambda o, g: act(model, o, g),
+            lambda o, g, noise: sample_actions(model, o, g, noise),
+        )
+        summary = evaluate(actions, targets)
+        record = {"seed": seed, "column": column.key, "epoch": epoch, **summary}
+        evaluations.append(record)
+        ctx.metrics.add(record)
+
+    epochs = policy_config.epochs
+    every = ctx.plan.eval_every if 0 < ctx.plan.eval_every < epochs else epochs
+    if epochs % every:
+        log.warning("eval_every %d does not divide %d epochs", every, epochs)
+    trajectory_ids, scores = trajectory_scores(ctx.data, ctx.setup)
+    model = train_policy(
+        ctx.data.observations[steps],
+        ctx.data.actions[steps],
+        labels,
+        policy_config,
+        stage_seed(seed, 30, column.seed_index),
+        trajectory_ids=trajectory_ids[steps],
+        trajectory_scores=scores,
+        progress=ctx.progress,
+        on_epoch=on_epoch,
+        every=every,
+        log=_train_logger(ctx, seed, column.key),
+    )
+    if not evaluations or evaluations[-1]["epoch"] != epochs:
+        on_epoch(epochs, model)
+    save_policy(
+        folder / f"policy-{column.key}.msgpack", model, {"column": column.key, "seed": seed}
+    )
+    record = _column_record(column, seed, evaluations, time.perf_counter() - start)
+    write_text(folder / f"{column.key}.json", json.dumps(record, indent=1, sort_keys=True))
+    ctx.metrics.flush()
+    return record
+
+
+def iql_rewards(ctx: Context) -> np.ndarray:
+    """The IQL column's rewards: the labels' (after the dataset's reward transform), or for
+    Gym locomotion data IQL's own scaling, x 1000 / (max - min trajectory return)."""
+    from superb.core.returns import scale_by_return_range
+
+    if ctx.spec is not None and ctx.spec.iql_rewards == "locomotion":
+        return scale_by_return_range(ctx.setup.rewards, ctx.data.recorded_trajectory_starts)
+    return ctx.setup.rewards
+
+
+def iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
+    from superb.agents.iql import act as iql_act
+    from superb.agents.iql import load_iql, save_iql, train_iql_on, with_run_discount
+    from superb.agents.iql import sample_actions as iql_sample
+    from superb.envs.evaluate import NO_TARGETS
+
+    column = Column("iql")
+    if (record := _finished(ctx, seed, column, load_iql)) is not None:
+        return record
+    folder = _seed_dir(ctx, seed)
+    start = time.perf_counter()
+    # discount None = the labels' (quick preset)
+    config = with_run_discount(ctx.config.iql, ctx.setup.gamma)
+    model = train_iql_on(
+        ctx.data,
+        config,
+        stage_seed(seed, 40),
+        rewards=iql_rewards(ctx),
+        progress=ctx.progress,
+        log=_train_logger(ctx, seed, column.key),
+    )
+    save_iql(folder / "policy-iql.msgpack", model, {"column": "iql", "seed": seed})
+    evaluations = []
+    evaluate = _evaluator(ctx, seed)
+    if evaluate is not None:
+        actions = _acting(
+            ctx,
+            seed,
+            column,
+            lambda o, g: iql_act(model, o),
+            lambda o, g, noise: iql_sample(model, o, noise),
+        )
+        summary = evaluate(actions, NO_TARGETS)
+        record = {"seed": seed, "column": "iql", "epoch": config.steps, **summary}
+        evaluations.append(record)
+        ctx.metrics.add(record)
+    result = _column_record(column, seed, evaluations, time.perf_counter() - start)
+    write_text(folder / "iql.json", json.dumps(result, indent=1, sort_keys=True))
+    ctx.metrics.flush()
+    return result
