@@ -209,7 +209,7 @@ def table_lines(rows: list[dict[str, Any]]) -> list[str]:
             values = [s["success"] for r in group for s in r["columns"].get(column, [])]
             per_column[column] = values
             cells.append(mean_std(values) if values else "")
-        sb = [c for c in columns if c.startswith("sb") and per_column[c]]
+        sb = [c for c in columns if Column.parse(c).kind == "sb" and per_column[c]]
         # the best SB(n): highest mean success, then the smallest mean final distance
         mean_dist = {
             c: np.mean([s["dist"] for r in group for s in r["columns"].get(c, [])]) for c in sb

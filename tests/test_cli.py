@@ -152,3 +152,30 @@ def test_seeds_accept_a_start() -> None:
     for bad in ("0", "6:3", "-1:2", "a", "1:b"):
         with pytest.raises(SuperbError, match="--seeds"):
             parse_seeds(bad)
+
+
+BAD_CLI = Path(__file__).parent / "data" / "bad-cli"
+BAD_CLI_CASES = json.loads((BAD_CLI / "EXPECTED.json").read_text())
+
+
+@pytest.mark.parametrize("case", BAD_CLI_CASES, ids=lambda c: " ".join(c["args"][1:3]))
+def test_bad_command_line_input(
+    case: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One line on stderr naming the problem, exit code 2, and no run directory left."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
+    runs = tmp_path / "runs"
+    args = [a.replace("{bad}", str(BAD_CLI)).replace("{runs}", str(runs)) for a in case["args"]]
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    _, err = capsys.readouterr()
+    assert info.value.code == 2, err
+    assert err.startswith("superb: error: ") and err.count("\n") == 1, err
+    assert case["message"] in err, err
+    assert not runs.exists() or not any(runs.iterdir())
+
+
+def test_bad_cli_corpus_covers_every_file() -> None:
+    named = {a.split("/")[1] for c in BAD_CLI_CASES for a in c["args"] if a.startswith("{bad}/")}
+    assert {p.name for p in BAD_CLI.iterdir()} - {"EXPECTED.json"} == named

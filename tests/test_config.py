@@ -56,14 +56,13 @@ def test_overrides() -> None:
             "qrn.epochs=3",
             "qrn.hidden=[64, 64]",
             "labels.end_rule=paper",
-            "seed=7",
             "policy.filter_top_fraction=0.1",
             "labels.floor=null",
             "targets.delta=2",
         ],
     )
     assert config.qrn.epochs == 3 and config.qrn.hidden == (64, 64)
-    assert config.labels.end_rule == "paper" and config.seed == 7
+    assert config.labels.end_rule == "paper"
     assert config.policy.filter_top_fraction == 0.1 and config.labels.floor is None
     assert config.targets.delta == 2.0 and isinstance(config.targets.delta, float)
     assert get_preset("quick").qrn.epochs == 4  # presets are not mutated
@@ -73,6 +72,13 @@ def test_overrides() -> None:
     ("override", "message"),
     [
         ("qrn.epochz=3", "unknown config field 'qrn.epochz'"),
+        # fields that did nothing are no longer accepted
+        ("augment.iterations=2", "unknown config field 'augment.iterations'"),
+        ("seed=7", "unknown config field 'seed'"),
+        # JSON's Infinity and NaN are numbers to json.loads, not to a config
+        ("targets.delta=Infinity", "targets.delta: expected a finite number, got inf"),
+        ("labels.floor=NaN", "labels.floor: expected a finite number, got nan"),
+        ("augment.keep_original=1", "augment.keep_original: expected true or false"),
         ("qrn.epochs=three", "qrn.epochs: expected an integer, got 'three'"),
         ("qrn.epochs=1.5", "qrn.epochs: expected an integer"),
         ("labels.end_rule=sometimes", "labels.end_rule must be one of"),

@@ -106,8 +106,14 @@ def test_run_writes_everything_and_report_regenerates(
         "plots/iterations.png",
     ):
         assert (run_dir / name).is_file(), name
-    results = json.loads((run_dir / "results.json").read_text())
+
+    def no_constants(name: str) -> None:
+        raise AssertionError(f"results.json holds {name}: not strict JSON")
+
+    results = json.loads((run_dir / "results.json").read_text(), parse_constant=no_constants)
     assert results["columns"] == ["bc", "pbc", "rvs", "sb1", "sb2"]
+    # BC has no target: null, not NaN
+    assert results["records"]["bc"][0]["last"]["start_target"] is None
     records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     evaluations = [r for r in records if r["kind"] == "eval"]
     assert sorted((r["column"], r["epoch"]) for r in evaluations) == sorted(
@@ -189,6 +195,38 @@ def test_resume_after_kill_matches_uninterrupted(
     invoke(["run", "--resume", str(run_dir), "--quiet"], capsys)
     resumed = json.loads((run_dir / "results.json").read_text())
     assert comparable(resumed) == comparable(expected)
+
+
+def _metric_rows(run_dir: Path) -> list[dict]:
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    rows = [json.loads(line) for line in lines]
+    return sorted(rows, key=lambda r: (r["kind"], r["column"], r.get("epoch", r.get("step"))))
+
+
+def test_resume_logs_each_record_once_and_retrains_a_damaged_checkpoint(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run cut off during SB(2) (its evaluations logged, its record not written), whose RvS
+    checkpoint was then truncated: resuming gives the uninterrupted run's results and metrics,
+    every record once, and an RvS checkpoint that loads."""
+    import shutil
+
+    from superb.agents.rvs import load_policy
+
+    straight = tmp_path / "straight"
+    invoke(run_args(straight), capsys)
+    done = only_run(straight)
+    cut = tmp_path / "cut" / done.name
+    shutil.copytree(done, cut)
+    (cut / "results.json").unlink()
+    (cut / "seed-0" / "sb2.json").unlink()  # SB(2)'s evaluations are in metrics.jsonl
+    policy = cut / "seed-0" / "policy-rvs.msgpack"
+    policy.write_bytes(policy.read_bytes()[:100])
+    invoke(["run", "--resume", str(cut), "--quiet"], capsys)
+    resumed = json.loads((cut / "results.json").read_text())
+    assert comparable(resumed) == comparable(json.loads((done / "results.json").read_text()))
+    assert _metric_rows(cut) == _metric_rows(done)
+    load_policy(policy)
 
 
 def test_augment_labels_equal_the_pipeline(
@@ -283,3 +321,46 @@ def test_pbc_ranks_recorded_trajectories_by_their_first_monte_carlo_label() -> N
     np.testing.assert_allclose(scores, [-1.0, -10.0, -1.9])
     keep = top_fraction_mask(ids, scores, 0.3)
     np.testing.assert_array_equal(np.flatnonzero(keep), [0, 1, 2, 3, 4])
+
+
+def test_table2_ablations_are_columns_of_their_own(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """keep-original trains on SB labels and Monte-Carlo labels (every step twice); static
+    conditions on the largest label + delta; undiscounted has its own labels: the stored
+    rewards summed to the episode's end (paper rule: nothing after a timeout)."""
+    from superb.agents.rvs import load_policy
+    from superb.envs import registry
+
+    runs = tmp_path / "runs"
+    args = run_args(runs)
+    args[args.index("bc,pbc,rvs,superb")] = (
+        "superb,superb-keep-original,superb-static,superb-undiscounted"
+    )
+    args[args.index("1,2")] = "1"
+    invoke(args, capsys)
+    run_dir = only_run(runs)
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["columns"] == ["sb1", "sb1-keep-original", "sb1-static", "sb1-undiscounted"]
+    seed = run_dir / "seed-0"
+    with np.load(seed / "labels.npz") as z:
+        mc, sb = z["labels_0"], z["labels_1"]
+    plain, kept = (
+        load_policy(seed / "policy-sb1.msgpack"),
+        load_policy(seed / "policy-sb1-keep-original.msgpack"),
+    )
+    np.testing.assert_allclose(float(plain.ret_mean), sb.mean(), rtol=1e-5)
+    np.testing.assert_allclose(float(kept.ret_mean), np.concatenate([sb, mc]).mean(), rtol=1e-5)
+    static = results["records"]["sb1-static"][0]["last"]["start_target"]
+    # the quick preset: delta 20, targets clipped to the feasible [floor, 0]
+    assert static == pytest.approx(min(sb.max() + 20.0, 0.0))
+    data, _ = registry.load(DATASET, size=2000)
+    expected = np.zeros(data.num_steps)
+    for lo, hi in zip(data.episode_starts[:-1], data.episode_starts[1:], strict=True):
+        expected[lo:hi] = np.cumsum(data.rewards[lo:hi][::-1])[::-1]
+    with np.load(seed / "labels-undiscounted.npz") as z:
+        np.testing.assert_allclose(z["labels_0"], expected)
+        assert (z["labels_1"] >= z["labels_0"] - 1e-9).all()
+    assert (seed / "qrn-undiscounted-1.msgpack").is_file()
+    table = (run_dir / "results.md").read_text()
+    assert "SB(1) keep-orig" in table and "SB(1) static" in table and "SB(1) undisc." in table

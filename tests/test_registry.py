@@ -117,3 +117,24 @@ def test_vector_env_steps_all_copies() -> None:
     np.testing.assert_array_equal(rewards, [-1.0, -1.0, -1.0])  # far from the goal
     assert info["success"].shape == (3,)
     envs.close()
+
+
+def test_iql_reward_scaling_is_named_for_gym_locomotion_only() -> None:
+    for name in ("hopper-random", "walker2d-medium-replay-v2", "halfcheetah-expert-v2"):
+        assert registry.resolve(name).iql_rewards == "locomotion", name
+    for name in ("antmaze-large-diverse-v2", "maze2d-umaze", "pointmaze-medium-stitch-singletask"):
+        assert registry.resolve(name).iql_rewards == "same", name
+
+
+def test_iql_column_scales_locomotion_rewards() -> None:
+    from superb.pipeline.stages import iql_rewards
+
+    data, spec = registry.load("hopper-random", size=300, progress=False)
+    setup = type("Setup", (), {"rewards": np.asarray(data.rewards)})()
+    ctx = type("Ctx", (), {"spec": spec, "setup": setup, "data": data})()
+    rewards = np.asarray(data.rewards, dtype=np.float64)
+    returns = [
+        rewards[lo:hi].sum()
+        for lo, hi in zip(data.episode_starts[:-1], data.episode_starts[1:], strict=True)
+    ]
+    np.testing.assert_allclose(iql_rewards(ctx), rewards * 1000.0 / (max(returns) - min(returns)))

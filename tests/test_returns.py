@@ -89,3 +89,15 @@ def test_bad_gamma_and_rewards() -> None:
         return_to_go(data, 0.9, rewards=np.zeros(3))
     with pytest.raises(SuperbError, match="timeout_value must be finite"):
         return_to_go(data, 1.0, timeout_value=floor_value(1.0))
+
+
+def test_iql_locomotion_reward_scaling() -> None:
+    """Two trajectories with returns 10 and 30: every reward x 1000 / (30 - 10) = x 50."""
+    from superb.core.returns import scale_by_return_range
+
+    rewards = np.array([4.0, 6.0, 10.0, 10.0, 10.0])
+    scaled = scale_by_return_range(rewards, np.array([0, 2, 5]))
+    np.testing.assert_allclose(scaled, rewards * 50.0)
+    # equal returns: nothing to scale by
+    same = np.array([4.0, 6.0, 7.0, 3.0])
+    np.testing.assert_array_equal(scale_by_return_range(same, np.array([0, 2, 4])), same)

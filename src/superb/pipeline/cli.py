@@ -452,10 +452,26 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
 
 def _load_config_file(path: Path) -> dict[str, object]:
+    """The fields of a TOML, YAML or JSON config file (its top level must be a table)."""
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise SuperbError(f"{path}: cannot read: {error.strerror}") from None
+    except UnicodeDecodeError as error:
+        raise SuperbError(
+            f"{path}: not UTF-8 text (byte {error.object[error.start]:#04x} at offset "
+            f"{error.start}); save it as UTF-8"
+        ) from None
+    fields = _parse_config_text(path, text)
+    if not isinstance(fields, dict):
+        raise SuperbError(
+            f"{path}: the top level must be a table of sections (e.g. {{\"qrn\": {{\"epochs\": 3}}}}), "
+            f"found a {type(fields).__name__}"
+        )
+    return fields
+
+
+def _parse_config_text(path: Path, text: str) -> object:
     try:
         if path.suffix == ".toml":
             import tomllib

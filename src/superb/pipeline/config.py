@@ -13,7 +13,7 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     The Gym values: raw rewards, undiscounted (gamma 1, as RvS), QRN lr 3e-4 for 10 epochs,
     ensemble min, policy 400 epochs.
 ``quick``
-    Sized for a 2-core CPU (DESIGN.md section 9): QRN 3 x (3 x 256) for 4 epochs, policy
+    Sized for a 2-core CPU (docs/design-notes.md): QRN 3 x (3 x 256) for 4 epochs, policy
     2 x 256 for 10 epochs, the ``bootstrap`` end-of-episode rule, the dataset's own reward
     transform and discount (0.997 for the point mazes); proposals average the top 2 of 20
     quantiles, targets are the top quantile + 20 clipped to the feasible returns, and every
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from dataclasses import dataclass, field, replace
@@ -86,16 +87,18 @@ class LabelConfig:
 
 @dataclass(frozen=True)
 class AugmentConfig:
-    """The SUPERB loop (Algorithm 1)."""
+    """The SUPERB loop (Algorithm 1). How many iterations is the run's choice
+    (``--iterations``), not the config's."""
 
-    iterations: int = 3
     aggregate: str = "mean"  # across ensemble members: mean (AntMaze) or min (Gym)
     top_k: int = 5  # proposals average the top k quantiles
-    keep_original: bool = False  # ablation: train the policy on the Monte-Carlo labels too
+    # Table 2's ablation for every SB(n) column: the policy trains on the Monte-Carlo labels
+    # too (every step twice); the method superb-keep-original adds it as a column of its own
+    keep_original: bool = False
 
     def __post_init__(self) -> None:
-        if not isinstance(self.iterations, int) or self.iterations < 0:
-            raise SuperbError(f"augment.iterations must be an int >= 0, got {self.iterations!r}")
+        if not isinstance(self.keep_original, bool):
+            raise SuperbError(f"augment.keep_original must be true or false, got {self.keep_original!r}")
         _choice("augment", "aggregate", self.aggregate, AGGREGATES)
         if not isinstance(self.top_k, int) or self.top_k < 1:
             raise SuperbError(f"augment.top_k must be an int >= 1, got {self.top_k!r}")
@@ -146,7 +149,6 @@ class SuperbConfig:
     targets: TargetConfig = field(default_factory=TargetConfig)
     iql: IQLConfig = field(default_factory=lambda: iql_preset("quick"))  # the IQL column
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
-    seed: int = 0
 
 
 def check_consistent(config: SuperbConfig) -> SuperbConfig:
@@ -167,7 +169,7 @@ def _paper_antmaze() -> SuperbConfig:
     return SuperbConfig(
         labels=LabelConfig(gamma=0.997, reward_transform="antmaze", end_rule="paper"),
         qrn=QRNConfig(),
-        augment=AugmentConfig(iterations=3, aggregate="mean", top_k=5),
+        augment=AugmentConfig(aggregate="mean", top_k=5),
         policy=PolicyConfig(hidden=(1024, 1024), epochs=100),
         targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=5),
         iql=iql_preset("paper"),
@@ -180,7 +182,7 @@ def _paper_gym() -> SuperbConfig:
             gamma=1.0, reward_transform="identity", end_rule="paper", clip_targets=False
         ),
         qrn=QRNConfig(learning_rate=3e-4, epochs=10),
-        augment=AugmentConfig(iterations=3, aggregate="min", top_k=5),
+        augment=AugmentConfig(aggregate="min", top_k=5),
         policy=PolicyConfig(hidden=(1024, 1024), epochs=400),
         targets=TargetConfig(rule="dynamic", aggregate="min", top_k=5),
         iql=iql_preset("paper-locomotion"),
@@ -194,7 +196,7 @@ def _quick() -> SuperbConfig:
         # Chosen by the demo screen (experiments/README.md): proposals from the top 2 of 20
         # quantiles propagate labels about one episode per iteration without saturating them;
         # targets from the top quantile + 20 ask for the returns the labels actually reach.
-        augment=AugmentConfig(iterations=3, aggregate="mean", top_k=2),
+        augment=AugmentConfig(aggregate="mean", top_k=2),
         policy=PolicyConfig(hidden=(256, 256), epochs=10),
         # Clipped to the feasible returns: near the goal the return model's top quantile
         # overshoots the best possible return 0 (+16 on the medium maze, +85 on the large), and
@@ -240,6 +242,9 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
         options = typing.get_args(annotation)
         if value is None and type(None) in options:
             return None
+        real = [option for option in options if option is not type(None)]
+        if len(real) == 1:  # X | None: X's own message
+            return _coerce(value, real[0], where)
         for option in options:
             if option is type(None):
                 continue
@@ -268,6 +273,8 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SuperbError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise SuperbError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
     if annotation is str:
         if not isinstance(value, str):
@@ -304,7 +311,7 @@ def _parse_value(text: str) -> Any:
 def apply_overrides(config: SuperbConfig, overrides: list[str]) -> SuperbConfig:
     """Apply ``section.field=value`` overrides (values in JSON syntax; bare words are strings).
 
-    Example: ``["qrn.epochs=3", "qrn.hidden=[64, 64]", "labels.end_rule=paper", "seed=2"]``.
+    Example: ``["qrn.epochs=3", "qrn.hidden=[64, 64]", "labels.end_rule=paper"]``.
     """
     for override in overrides:
         path, sep, raw = override.partition("=")

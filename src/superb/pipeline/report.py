@@ -141,11 +141,13 @@ def plot_iterations(results: list[dict[str, Any]], path: Path) -> Path | None:
 
     def series(result: dict[str, Any], key: str) -> list[tuple[int, float, float]]:
         points = []
-        for column in result["columns"]:
-            if column == "rvs" or column.startswith("sb"):
-                values = _values(result, column, "last", key)
+        for key_ in result["columns"]:
+            column = Column.parse(key_)
+            # Figure 3a: RvS (iteration 0) and SUPERB as the paper runs it, no ablations
+            if column.kind in ("rvs", "sb") and not column.variant:
+                values = _values(result, key_, "last", key)
                 if values.size and np.isfinite(values).all():
-                    n = 0 if column == "rvs" else int(column[2:])
+                    n = column.label_iteration
                     points.append((n, float(values.mean()), float(values.std())))
         return sorted(points)
 
