@@ -465,8 +465,8 @@ def _load_config_file(path: Path) -> dict[str, object]:
     fields = _parse_config_text(path, text)
     if not isinstance(fields, dict):
         raise SuperbError(
-            f"{path}: the top level must be a table of sections (e.g. {{\"qrn\": {{\"epochs\": 3}}}}), "
-            f"found a {type(fields).__name__}"
+            f"{path}: the top level must be a table of sections "
+            f'(e.g. {{"qrn": {{"epochs": 3}}}}), found a {type(fields).__name__}'
         )
     return fields
 

@@ -98,7 +98,9 @@ class AugmentConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.keep_original, bool):
-            raise SuperbError(f"augment.keep_original must be true or false, got {self.keep_original!r}")
+            raise SuperbError(
+                f"augment.keep_original must be true or false, got {self.keep_original!r}"
+            )
         _choice("augment", "aggregate", self.aggregate, AGGREGATES)
         if not isinstance(self.top_k, int) or self.top_k < 1:
             raise SuperbError(f"augment.top_k must be an int >= 1, got {self.top_k!r}")
