@@ -235,7 +235,7 @@ def test_augment_labels_equal_the_pipeline(
     from superb.common.seeding import stage_seed
     from superb.core.augment import run_superb
     from superb.data.io import read_dataset
-    from superb.envs import registry
+    from superb.envs import datasets
     from superb.pipeline.config import apply_overrides, get_preset
     from superb.pipeline.run import resolve_labels
 
@@ -247,7 +247,7 @@ def test_augment_labels_equal_the_pipeline(
     )
     augmented = read_dataset(out)
     config = apply_overrides(get_preset("quick"), overrides)
-    data, spec = registry.load(DATASET, size=2000)
+    data, spec = datasets.load(DATASET, size=2000)
     setup = resolve_labels(config, spec, data)
     result = run_superb(
         data,
@@ -330,7 +330,7 @@ def test_table2_ablations_are_columns_of_their_own(
     conditions on the largest label + delta; undiscounted has its own labels: the stored
     rewards summed to the episode's end (paper rule: nothing after a timeout)."""
     from superb.agents.rvs import load_policy
-    from superb.envs import registry
+    from superb.envs import datasets
 
     runs = tmp_path / "runs"
     args = run_args(runs)
@@ -354,7 +354,7 @@ def test_table2_ablations_are_columns_of_their_own(
     static = results["records"]["sb1-static"][0]["last"]["start_target"]
     # the quick preset: delta 20, targets clipped to the feasible [floor, 0]
     assert static == pytest.approx(min(sb.max() + 20.0, 0.0))
-    data, _ = registry.load(DATASET, size=2000)
+    data, _ = datasets.load(DATASET, size=2000)
     expected = np.zeros(data.num_steps)
     for lo, hi in zip(data.episode_starts[:-1], data.episode_starts[1:], strict=True):
         expected[lo:hi] = np.cumsum(data.rewards[lo:hi][::-1])[::-1]

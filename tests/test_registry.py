@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from superb.envs import make, registry, scoring
+from superb.envs import datasets, make, registry, scoring
 from superb.errors import SuperbError
 
 
@@ -36,24 +36,24 @@ def test_resolve_names() -> None:
 
 def test_cache_is_reused(data_home: Path) -> None:
     spec = registry.resolve("pointmaze-medium-stitch")
-    path = registry.generate(spec, 400, 3, progress=False)
+    path = datasets.generate(spec, 400, 3, progress=False)
     assert path == data_home / "generated" / "pointmaze-medium-stitch-n400-s3.npz"
     stamp = path.stat().st_mtime_ns
-    assert registry.generate(spec, 400, 3, progress=False) == path
+    assert datasets.generate(spec, 400, 3, progress=False) == path
     assert path.stat().st_mtime_ns == stamp
-    single, _ = registry.load("pointmaze-medium-stitch-singletask", size=400, seed=3)
+    single, _ = datasets.load("pointmaze-medium-stitch-singletask", size=400, seed=3)
     assert path.stat().st_mtime_ns == stamp  # the single-task variant relabels the same file
     assert single.metadata["task_goal_xy"] == [20.0, 20.0]
 
 
 def test_missing_user_file_is_a_clear_error() -> None:
     with pytest.raises(Exception, match=r"d4rl/antmaze-umaze-v2.hdf5: field 'file': not found"):
-        registry.load("antmaze-umaze-v2")
+        datasets.load("antmaze-umaze-v2")
 
 
 def test_pointmaze_env_success_matches_labels() -> None:
     """Every state labelled a success (reward 0) is a success in the evaluation env."""
-    data, spec = registry.load("pointmaze-medium-stitch-singletask", size=20_000, progress=False)
+    data, spec = datasets.load("pointmaze-medium-stitch-singletask", size=20_000, progress=False)
     success = data.rewards == 0
     assert 10 < success.sum() < data.num_steps  # both kinds present
     env = make.make_env(spec)
@@ -75,7 +75,7 @@ def test_pointmaze_env_success_matches_labels() -> None:
 
 
 def test_maze2d_env_rewards_match_labels() -> None:
-    data, spec = registry.load("maze2d-umaze", size=3_000, progress=False)
+    data, spec = datasets.load("maze2d-umaze", size=3_000, progress=False)
     env = make.make_env(spec)
     obs, _ = env.reset(seed=0)
     assert obs.shape == data.observations.shape[1:]
@@ -95,7 +95,7 @@ def test_maze2d_env_rewards_match_labels() -> None:
 
 
 def test_locomotion_env_steps() -> None:
-    data, spec = registry.load("hopper-random", size=500, progress=False)
+    data, spec = datasets.load("hopper-random", size=500, progress=False)
     env = make.make_env(spec)
     obs, _ = env.reset(seed=0)
     assert obs.shape == data.observations.shape[1:]
@@ -129,7 +129,7 @@ def test_iql_reward_scaling_is_named_for_gym_locomotion_only() -> None:
 def test_iql_column_scales_locomotion_rewards() -> None:
     from superb.pipeline.stages import iql_rewards
 
-    data, spec = registry.load("hopper-random", size=300, progress=False)
+    data, spec = datasets.load("hopper-random", size=300, progress=False)
     setup = type("Setup", (), {"rewards": np.asarray(data.rewards)})()
     ctx = type("Ctx", (), {"spec": spec, "setup": setup, "data": data})()
     rewards = np.asarray(data.rewards, dtype=np.float64)

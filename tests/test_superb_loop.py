@@ -114,3 +114,24 @@ def test_policy_training_labels_keep_original() -> None:
     steps, labels = policy_training_labels(result, 1, keep_original=True)
     assert steps.size == 2 * data.num_steps
     np.testing.assert_array_equal(labels[data.num_steps :], result.labels[0])
+
+
+def test_compiled_relabel_equals_the_plain_loop_of_the_tabular_oracle() -> None:
+    """The production kernel (one compiled reverse scan) against the tabular module's own
+    step-by-step loop, on random episodes, rewards and proposals (some missing)."""
+    from superb.core.augment import relabel
+    from superb.data import Trajectories
+    from superb.tabular.core import backward_induction_loop
+
+    rng = np.random.default_rng(5)
+    lengths = rng.integers(1, 9, size=40)
+    n = int(lengths.sum())
+    terminals = np.zeros(n, dtype=bool)
+    terminals[np.cumsum(lengths) - 1] = True
+    data = Trajectories.from_arrays(
+        rng.normal(size=(n, 2)), rng.normal(size=(n, 1)), rng.normal(size=n), terminals
+    )
+    proposals = np.where(rng.random(n) < 0.2, -np.inf, rng.normal(0, 3, size=n))
+    for gamma in (1.0, 0.9):
+        expected = backward_induction_loop(data.rewards, proposals, data.episode_starts, gamma)
+        np.testing.assert_allclose(relabel(data, proposals, gamma, rule="paper"), expected)

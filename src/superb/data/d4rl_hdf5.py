@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from superb.common.atomic import atomic_path
-from superb.data.io import MAX_COMPRESSION_RATIO, human_bytes, read_head
+from superb.data.files import MAX_COMPRESSION_RATIO, human_bytes, read_head
 from superb.data.trajectories import Trajectories
 from superb.errors import DataError
 

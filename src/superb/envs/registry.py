@@ -18,8 +18,8 @@ Names read from the user's disk (never downloaded): D4RL names (``antmaze-umaze-
 (``pointmaze-medium-stitch-v0``, ...) from ``~/.ogbench/data/NAME.npz`` (``-val`` too); Minari
 ids (``D4RL/pointmaze/umaze-v2``) under ``$MINARI_DATASETS_PATH``; and any file path.
 
-Environment construction lives in :mod:`superb.envs.make`, scores in
-:mod:`superb.envs.scoring`.
+Loading (and generating) a dataset by name is :mod:`superb.envs.datasets`, environment
+construction :mod:`superb.envs.make`, scores :mod:`superb.envs.scoring`.
 """
 
 from __future__ import annotations
@@ -33,9 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from superb.data.trajectories import Trajectories
 from superb.envs.scoring import D4RL_REF
-from superb.errors import DataError, SuperbError
+from superb.errors import SuperbError
 
 __all__ = [
     "FAMILIES",
@@ -44,9 +43,7 @@ __all__ = [
     "cache_dir",
     "cache_path",
     "dataset_names",
-    "generate",
-    "is_available",
-    "load",
+    "looks_like_path",
     "resolve",
 ]
 
@@ -289,98 +286,3 @@ def cache_path(spec: DatasetSpec, size: int, seed: int) -> Path:
     base = spec.base_name or spec.name
     suffix = GENERATORS[spec.generator][1]
     return cache_dir() / "generated" / f"{base}-n{size}-s{seed}{suffix}"
-
-
-def _write_raw(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Save a generator's raw arrays atomically, in OGBench npz or D4RL HDF5 layout."""
-    from superb.common.atomic import atomic_path
-
-    with atomic_path(path) as tmp:
-        if path.suffix == ".npz":
-            with tmp.open("wb") as handle:
-                np.savez_compressed(handle, **arrays)
-        else:
-            import h5py
-
-            with h5py.File(tmp, "w") as handle:
-                for key, value in arrays.items():
-                    handle.create_dataset(key, data=value, compression="gzip")
-
-
-def is_available(spec: DatasetSpec, size: int | None = None, seed: int = 0) -> bool:
-    if spec.origin == "generated":
-        return cache_path(spec, size or spec.default_size, seed).exists()
-    if spec.origin == "minari":
-        from superb.data.minari_io import resolve_minari
-
-        return resolve_minari(spec.name) is not None
-    return spec.path is not None and spec.path.exists()
-
-
-def generate(
-    spec: DatasetSpec, size: int | None = None, seed: int = 0, *, progress: bool = True
-) -> Path:
-    """Generate a dataset into the cache (or reuse it); the cached file's path."""
-    if spec.generator is None:
-        raise SuperbError(f"'{spec.name}' is read from disk, not generated here")
-    size = spec.default_size if size is None else size
-    if size <= 0:
-        raise SuperbError(f"size must be a positive number of transitions, got {size}")
-    path = cache_path(spec, size, seed)
-    if not path.exists():
-        function = GENERATORS[spec.generator][0]
-        arrays = function(
-            **spec.generator_kwargs, num_transitions=size, seed=seed, progress=progress
-        )
-        _write_raw(path, arrays)
-    return path
-
-
-def load(
-    name_or_path: str, *, size: int | None = None, seed: int = 0, progress: bool = True
-) -> tuple[Trajectories, DatasetSpec | None]:
-    """A dataset by name or path, generating (and caching) it when it is one of ours.
-
-    ``size`` and ``seed`` choose a generated dataset; naming them for a dataset read from
-    disk is an error (they would be ignored).
-    """
-    from superb.data.io import read_dataset
-
-    path = Path(name_or_path).expanduser()
-    if path.exists() or looks_like_path(name_or_path):
-        if not path.exists():
-            raise DataError("file", "no such file or folder", str(name_or_path))
-        _refuse_generation_options(str(name_or_path), size, seed)
-        return read_dataset(path), None
-    spec = resolve(name_or_path)
-    if spec.origin == "generated":
-        data = read_dataset(generate(spec, size, seed, progress=progress))
-        if spec.task is not None:
-            data = _relabel_task(data, spec)
-        return data.with_metadata(dataset=spec.name, seed=seed), spec
-    _refuse_generation_options(spec.name, size, seed)
-    if spec.origin == "minari":
-        return read_dataset(spec.name, "minari"), spec
-    assert spec.path is not None
-    if not spec.path.exists():
-        raise DataError(
-            "file", f"not found: put the {spec.origin} file for '{spec.name}' there", str(spec.path)
-        )
-    return read_dataset(spec.path), spec
-
-
-def _refuse_generation_options(name: str, size: int | None, seed: int) -> None:
-    if size is not None or seed != 0:
-        option = "a size" if size is not None else "a data seed"
-        raise SuperbError(
-            f"{name}: is read from disk, so {option} (--size/--data-size, --seed/--data-seed) "
-            "does not apply: leave it out"
-        )
-
-
-def _relabel_task(data: Trajectories, spec: DatasetSpec) -> Trajectories:
-    from superb.data.ogbench_npz import singletask_relabel
-    from superb.envs.make import task_goal
-
-    goal, tolerance = task_goal(spec)
-    return singletask_relabel(data, goal, tolerance, success_terminal=True)

@@ -33,7 +33,7 @@ def augment_dataset(
     names (e.g. ``r - 1``), discounted by its gamma.
     """
     from superb.data.io import write_dataset
-    from superb.envs import registry
+    from superb.envs import datasets
     from superb.pipeline.config import apply_overrides, config_to_dict, get_preset
     from superb.pipeline.stages import configured_superb, resolve_labels
 
@@ -42,7 +42,7 @@ def augment_dataset(
     if Path(target).exists():
         raise SuperbError(f"{target} exists; choose another output or remove it")
     config = apply_overrides(get_preset(preset), overrides or [])
-    data, spec = registry.load(source, size=size, seed=data_seed, progress=progress)
+    data, spec = datasets.load(source, size=size, seed=data_seed, progress=progress)
     setup = resolve_labels(config, spec, data)
     result = configured_superb(
         data, setup, config, iterations, seed, train_final_model=False, progress=progress

@@ -314,14 +314,14 @@ def data_make(name: str, size: Size = None, seed: Seed = 0) -> None:
     """Generate a dataset into the cache (reused when the same name, size and seed exist)."""
     import time
 
-    from superb.envs import registry
+    from superb.envs import datasets, registry
 
     spec = registry.resolve(name)
     size = size or spec.default_size
     path = registry.cache_path(spec, size, seed)
     existed = path.exists()
     start = time.perf_counter()
-    registry.generate(spec, size, seed)
+    datasets.generate(spec, size, seed)
     seconds = time.perf_counter() - start
     from superb.data.io import read_dataset
 
@@ -335,7 +335,7 @@ def data_make(name: str, size: Size = None, seed: Seed = 0) -> None:
     each = f" of {lengths[0]} steps" if lengths.size == 1 else ""
     typer.echo(f"{raw.num_episodes} episodes{each}, {raw.num_steps} transitions")
     if spec.task is not None:
-        data, _ = registry.load(name, size=size, seed=seed)
+        data, _ = datasets.load(name, size=size, seed=seed)
         typer.echo(
             f"task {spec.task}: {data.metadata['rewarded_steps']} rewarded (success) steps, "
             f"terminal; {data.num_episodes} episodes once split there"
@@ -393,9 +393,9 @@ def data_info(
     name_or_path: str, size: Size = None, seed: Seed = 0, as_json: JsonFlag = False
 ) -> None:
     """Episodes, transitions, returns, reward sparsity and boundary repairs of a dataset."""
-    from superb.envs import registry
+    from superb.envs import datasets
 
-    data, _ = registry.load(name_or_path, size=size, seed=seed, progress=not as_json)
+    data, _ = datasets.load(name_or_path, size=size, seed=seed, progress=not as_json)
     rows = _dataset_summary(data)
     if as_json:
         _emit_json({str(k): (v if isinstance(v, (int, float, list)) else str(v)) for k, v in rows})
@@ -414,9 +414,9 @@ def data_convert(
 ) -> None:
     """Convert between D4RL HDF5, OGBench npz and Minari (written atomically)."""
     from superb.data.io import write_dataset
-    from superb.envs import registry
+    from superb.envs import datasets
 
-    data, _ = registry.load(source, size=size, seed=seed)
+    data, _ = datasets.load(source, size=size, seed=seed)
     fmt = write_dataset(target, data)
     typer.echo(
         f"wrote {target} ({fmt}, {data.num_episodes} episodes, {data.num_steps} transitions)"

@@ -66,10 +66,10 @@ class Inputs:
 def prepare_inputs(plan: RunPlan, config: SuperbConfig, *, progress: bool = True) -> Inputs:
     """Load (or generate) the dataset and resolve its labels; every input error surfaces here,
     before anything is written."""
-    from superb.envs import registry
+    from superb.envs import datasets
     from superb.envs.diagnostics import task_true_values
 
-    data, spec = registry.load(
+    data, spec = datasets.load(
         plan.dataset, size=plan.data_size, seed=plan.data_seed, progress=progress
     )
     setup = resolve_labels(config, spec, data)

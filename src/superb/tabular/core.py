@@ -8,9 +8,11 @@ empirical quantiles at the midpoints ``tau_j = (2j - 1) / (2 Q)``; the empirical
 label every quantile is that label; with ``top_k = 1`` and fewer than ``2 Q`` labels the
 proposal is the state's largest label.
 
-Each iteration rebuilds V from the current labels, relabels every step with the backward
-induction of :func:`superb.core.augment.relabel`, and keeps only the newest labels. Episodes end in
-terminal states (nothing follows their last step).
+Each iteration rebuilds V from the current labels, relabels every step with Appendix B.1's
+backward induction, ``label_i = r_i + gamma * max(label_{i+1}, proposal(s_{i+1}))``, written
+here as a plain loop over each episode (:func:`backward_induction_loop`), independently of the
+compiled kernel of :mod:`superb.core`, which the tests compare with it. Episodes end in
+terminal states (nothing follows their last step), and only the newest labels are kept.
 """
 
 from __future__ import annotations
@@ -20,12 +22,40 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from superb.core.augment import relabel
-from superb.core.returns import return_to_go
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
 
-__all__ = ["TabularDataset", "TabularResult", "empirical_top_quantile_mean", "run_tabular_superb"]
+__all__ = [
+    "TabularDataset",
+    "TabularResult",
+    "backward_induction_loop",
+    "empirical_top_quantile_mean",
+    "monte_carlo_loop",
+    "run_tabular_superb",
+]
+
+
+def monte_carlo_loop(rewards: np.ndarray, episode_starts: np.ndarray, gamma: float) -> np.ndarray:
+    """Discounted return-to-go of every step, episode by episode (nothing after the end)."""
+    return backward_induction_loop(rewards, np.full(len(rewards), -np.inf), episode_starts, gamma)
+
+
+def backward_induction_loop(
+    rewards: np.ndarray, next_proposals: np.ndarray, episode_starts: np.ndarray, gamma: float
+) -> np.ndarray:
+    """Appendix B.1 for every episode, one step at a time from its end: the last step is
+    labelled ``r``; before it ``r_i + gamma * max(label_{i+1}, next_proposals[i])``, where
+    ``next_proposals[i]`` is the proposal for the state step ``i`` leads to (-inf: none)."""
+    labels = np.zeros(len(rewards), dtype=np.float64)
+    for lo, hi in zip(episode_starts[:-1], episode_starts[1:], strict=True):
+        following = None
+        for i in range(int(hi) - 1, int(lo) - 1, -1):
+            if following is None:
+                labels[i] = float(rewards[i])
+            else:
+                labels[i] = float(rewards[i]) + gamma * max(following, float(next_proposals[i]))
+            following = labels[i]
+    return labels
 
 
 @dataclass(frozen=True)
@@ -145,7 +175,8 @@ def run_tabular_superb(
     states = dataset.states
     num_states = len(dataset.state_names)
     successor_states = states[np.minimum(np.arange(len(states)) + 1, len(states) - 1)]
-    labels = [return_to_go(data, gamma)]
+    starts = data.episode_starts
+    labels = [monte_carlo_loop(data.rewards, starts, gamma)]
     proposals = []
     for _ in range(iterations):
         per_state = empirical_top_quantile_mean(
@@ -153,6 +184,6 @@ def run_tabular_superb(
         )
         # Last steps are terminal: nothing follows them, so they get no proposal.
         next_proposals = np.where(data.is_last, -np.inf, per_state[successor_states])
-        labels.append(relabel(data, next_proposals, gamma, rule="paper"))
+        labels.append(backward_induction_loop(data.rewards, next_proposals, starts, gamma))
         proposals.append(per_state)
     return TabularResult(tuple(labels), tuple(proposals))

@@ -1,0 +1,90 @@
+"""The package's layout: no import cycles, and each room imports only the rooms below it.
+
+Rooms, bottom up: ``errors`` and ``common`` (infrastructure), ``data`` (trajectories, formats,
+generators), ``core`` (the paper's method) and ``agents`` (learners), ``envs`` (registry,
+environments, evaluation), ``tabular`` (exact worked examples), ``pipeline`` (the run, the
+report, the CLI). Every import counts, also those inside functions.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "superb"
+# room -> rooms it may import (besides itself)
+ALLOWED: dict[str, set[str]] = {
+    "errors": set(),
+    "common": {"errors"},
+    "data": {"errors", "common"},
+    "core": {"errors", "common", "data"},
+    "agents": {"errors", "common", "data"},
+    "envs": {"errors", "common", "data"},
+    "tabular": {"errors", "common", "data", "core"},
+    "pipeline": {"errors", "common", "data", "core", "agents", "envs", "tabular"},
+    "__init__": {"errors"},
+}
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(SRC.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports(path: Path) -> set[str]:
+    """Every ``superb.*`` module ``path`` imports (a name imported from a package counts as
+    its submodule when one exists)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.startswith("superb")}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("superb"):
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                exists = (SRC.parent / Path(*sub.split("."))).with_suffix(".py").exists()
+                found.add(sub if exists else node.module)
+    return found
+
+
+GRAPH = {module_name(p): imports(p) for p in SRC.rglob("*.py")}
+
+
+def room(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def test_no_import_cycles() -> None:
+    seen: dict[str, int] = {}  # 1: on the current path, 2: done
+
+    def visit(module: str, path: list[str]) -> None:
+        seen[module] = 1
+        for target in sorted(GRAPH.get(module, ())):
+            if target not in GRAPH:
+                continue
+            if seen.get(target) == 1:
+                cycle = [*path[path.index(target) :], target] if target in path else [target]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if target not in seen:
+                visit(target, [*path, target])
+        seen[module] = 2
+
+    for module in sorted(GRAPH):
+        if module not in seen:
+            visit(module, [module])
+
+
+def test_rooms_import_only_the_rooms_below() -> None:
+    wrong = sorted(
+        f"{module} imports {target}"
+        for module, targets in GRAPH.items()
+        for target in targets
+        if room(target) != room(module) and room(target) not in ALLOWED[room(module)]
+    )
+    assert not wrong, wrong
+
+
+def test_every_room_is_known() -> None:
+    assert {room(m) for m in GRAPH} <= set(ALLOWED)
