@@ -17,6 +17,7 @@ terminal states (nothing follows their last step), and only the newest labels ar
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -47,7 +48,7 @@ def backward_induction_loop(
     labelled ``r``; before it ``r_i + gamma * max(label_{i+1}, next_proposals[i])``, where
     ``next_proposals[i]`` is the proposal for the state step ``i`` leads to (-inf: none)."""
     labels = np.zeros(len(rewards), dtype=np.float64)
-    for lo, hi in zip(episode_starts[:-1], episode_starts[1:], strict=True):
+    for lo, hi in itertools.pairwise(episode_starts):
         following = None
         for i in range(int(hi) - 1, int(lo) - 1, -1):
             if following is None:
