@@ -183,13 +183,13 @@ def test_read_error_is_reported_before_the_format_library(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The same check where chmod cannot take effect (root): h5py and zipfile said 'corrupt'."""
-    import superb.data.io
+    import superb.data.files
 
     def denied(path: object, *args: object, **kwargs: object) -> object:
         raise PermissionError(13, "Permission denied", str(path))
 
     paths = _good_files(tmp_path)
-    monkeypatch.setattr(superb.data.io, "open", denied, raising=False)
+    monkeypatch.setattr(superb.data.files, "open", denied, raising=False)
     for path in paths:
         with pytest.raises(DataError) as info:
             read_dataset(path)

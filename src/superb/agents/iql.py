@@ -90,10 +90,9 @@ from tqdm.auto import tqdm
 from superb.common.checkpoint import (
     load_model_file,
     read_user_metadata,
-    restore_arrays,
     save_model_file,
 )
-from superb.common.checks import is_int, is_real
+from superb.common.checks import finite_float_array, is_int, is_real, observation_batch
 from superb.common.networks import MLP, ORTHOGONAL, gaussian_log_prob, sample_gaussian
 from superb.common.normalization import mean_std
 from superb.common.training import scan_updates
@@ -506,17 +505,6 @@ class IQLModel:
         return int(self.params["actor"]["params"]["log_std"].shape[0])
 
 
-def _as_float_array(name: str, array: Any, ndim: int) -> np.ndarray:
-    array = np.asarray(array)
-    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
-        raise SuperbError(f"{name} must hold numbers, got dtype {array.dtype}")
-    if array.ndim != ndim:
-        raise SuperbError(f"{name} must have rank {ndim}, got shape {array.shape}")
-    if not np.isfinite(array).all():
-        raise SuperbError(f"{name} contains NaN or infinite values")
-    return array.astype(np.float64, copy=False)
-
-
 def _as_masks(masks: Any, n: int) -> np.ndarray:
     masks = np.asarray(masks)
     if masks.shape != (n,):
@@ -564,10 +552,10 @@ def train_iql(
             "iql discount is None (the run's label discount): resolve it first with "
             "with_run_discount(config, gamma), or set iql.discount"
         )
-    obs = _as_float_array("observations", observations, 2)
-    next_obs = _as_float_array("next_observations", next_observations, 2)
-    acts = _as_float_array("actions", actions, 2)
-    rews = _as_float_array("rewards", rewards, 1)
+    obs = finite_float_array("observations", observations, 2)
+    next_obs = finite_float_array("next_observations", next_observations, 2)
+    acts = finite_float_array("actions", actions, 2)
+    rews = finite_float_array("rewards", rewards, 1)
     n = obs.shape[0]
     if n == 0 or obs.shape[1] == 0 or acts.shape[1] == 0:
         raise SuperbError(f"empty training data: observations {obs.shape}, actions {acts.shape}")
@@ -704,14 +692,7 @@ def _q_value(
 
 def _observations(model: IQLModel, observations: Any) -> tuple[jax.Array, bool]:
     """Validate a batch ``(B, obs_dim)`` or one state ``(obs_dim,)``; (array, was_single)."""
-    obs = np.asarray(observations, dtype=np.float32)
-    single = obs.ndim == 1
-    if single:
-        obs = obs[None]
-    if obs.ndim != 2 or obs.shape[1] != model.obs_dim:
-        raise SuperbError(
-            f"observations must have shape (batch, {model.obs_dim}), got {np.shape(observations)}"
-        )
+    obs, single = observation_batch(observations, model.obs_dim)
     return jnp.asarray(obs), single
 
 
@@ -762,21 +743,8 @@ def save_iql(
 
     Optimiser states are not stored: the file is for evaluation, not for resuming training.
     """
-    state = {
-        "params": model.params,
-        "obs_mean": model.obs_mean,
-        "obs_std": model.obs_std,
-        "history": model.history,
-    }
-    save_model_file(
-        path,
-        CHECKPOINT_KIND,
-        state,
-        model.config.to_json(),
-        metadata,
-        obs_dim=model.obs_dim,
-        act_dim=model.act_dim,
-    )
+    fields = ("params", "obs_mean", "obs_std", "history")
+    save_model_file(path, CHECKPOINT_KIND, model, fields, metadata)
 
 
 def read_iql_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -784,20 +752,19 @@ def read_iql_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     return read_user_metadata(path, CHECKPOINT_KIND)
 
 
-def load_iql(path: str | os.PathLike[str]) -> IQLModel:
-    """Read a model written by :func:`save_iql`; the file holds everything needed."""
-    state, config, (obs_dim, act_dim) = load_model_file(
-        path, CHECKPOINT_KIND, lambda fields: IQLConfig(**fields), "obs_dim", "act_dim"
-    )
-    expected = jax.eval_shape(lambda: _init_params(config, jax.random.key(0), obs_dim, act_dim))
-    shapes = {
-        "params": jax.tree.map(lambda spec: spec.shape, expected),
+def _checkpoint_shapes(config: IQLConfig, obs_dim: int, act_dim: int) -> dict[str, Any]:
+    return {
+        "params": lambda: _init_params(config, jax.random.key(0), obs_dim, act_dim),
         "obs_mean": (obs_dim,),
         "obs_std": (obs_dim,),
     }
-    restored = restore_arrays(state, shapes, path)
+
+
+def load_iql(path: str | os.PathLike[str]) -> IQLModel:
+    """Read a model written by :func:`save_iql`; the file holds everything needed."""
+    state, config, arrays = load_model_file(path, CHECKPOINT_KIND, IQLConfig, _checkpoint_shapes)
     raw_history = state.get("history")
     if not isinstance(raw_history, dict) or set(raw_history) != {*HISTORY_KEYS, "step"}:
         raise DataError("history", "missing or with unexpected keys", str(path))
     history = {key: jnp.asarray(np.asarray(raw_history[key])) for key in raw_history}
-    return IQLModel(history=history, config=config, **restored)
+    return IQLModel(history=history, config=config, **arrays)

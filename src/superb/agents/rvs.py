@@ -50,10 +50,9 @@ from tqdm.auto import tqdm
 from superb.common.checkpoint import (
     load_model_file,
     read_user_metadata,
-    restore_arrays,
     save_model_file,
 )
-from superb.common.checks import is_int, is_real
+from superb.common.checks import finite_float_array, is_int, is_real, observation_batch
 from superb.common.networks import (
     bounded_log_std,
     dense_stack,
@@ -333,17 +332,6 @@ def top_fraction_mask(
     return kept[ids]
 
 
-def _as_float_array(name: str, array: Any, ndim: int) -> np.ndarray:
-    array = np.asarray(array)
-    if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
-        raise SuperbError(f"{name} must hold numbers, got dtype {array.dtype}")
-    if array.ndim != ndim:
-        raise SuperbError(f"{name} must have rank {ndim}, got shape {array.shape}")
-    if not np.isfinite(array).all():
-        raise SuperbError(f"{name} contains NaN or infinite values")
-    return array.astype(np.float64, copy=False)
-
-
 def train_policy(
     observations: np.ndarray,
     actions: np.ndarray,
@@ -373,8 +361,8 @@ def train_policy(
         raise SuperbError(f"config must be a PolicyConfig, got {type(config).__name__}")
     if not is_int(seed):
         raise SuperbError(f"seed must be an int, got {seed!r}")
-    obs = _as_float_array("observations", observations, 2)
-    acts = _as_float_array("actions", actions, 2)
+    obs = finite_float_array("observations", observations, 2)
+    acts = finite_float_array("actions", actions, 2)
     n = obs.shape[0]
     if acts.shape[0] != n:
         raise SuperbError(f"actions have {acts.shape[0]} rows, observations {n}")
@@ -383,7 +371,7 @@ def train_policy(
     if config.conditioned or returns is not None:
         if returns is None:
             raise SuperbError("a conditioned policy needs the per-step returns")
-        rets = _as_float_array("returns", returns, 1)
+        rets = finite_float_array("returns", returns, 1)
         if rets.shape[0] != n:
             raise SuperbError(f"returns have {rets.shape[0]} entries, observations {n}")
     else:
@@ -485,14 +473,7 @@ def _batch_inputs(
     model: PolicyModel, observations: Any, targets: Any
 ) -> tuple[jax.Array, jax.Array | None, bool]:
     """Validate and convert a batch (or one state); returns (obs, targets, was_single)."""
-    obs = np.asarray(observations, dtype=np.float32)
-    single = obs.ndim == 1
-    if single:
-        obs = obs[None]
-    if obs.ndim != 2 or obs.shape[1] != model.obs_dim:
-        raise SuperbError(
-            f"observations must have shape (batch, {model.obs_dim}), got {np.shape(observations)}"
-        )
+    obs, single = observation_batch(observations, model.obs_dim)
     if not model.config.conditioned:
         return jnp.asarray(obs), None, single
     if targets is None:
@@ -557,22 +538,8 @@ def save_policy(
     path: str | os.PathLike[str], model: PolicyModel, metadata: dict[str, Any] | None = None
 ) -> None:
     """Write the model (parameters, normalisation, config) and JSON-able user metadata."""
-    state = {
-        "params": model.params,
-        "obs_mean": model.obs_mean,
-        "obs_std": model.obs_std,
-        "ret_mean": model.ret_mean,
-        "ret_std": model.ret_std,
-    }
-    save_model_file(
-        path,
-        CHECKPOINT_KIND,
-        state,
-        model.config.to_json(),
-        metadata,
-        obs_dim=model.obs_dim,
-        act_dim=model.act_dim,
-    )
+    fields = ("params", "obs_mean", "obs_std", "ret_mean", "ret_std")
+    save_model_file(path, CHECKPOINT_KIND, model, fields, metadata)
 
 
 def read_policy_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -580,18 +547,18 @@ def read_policy_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     return read_user_metadata(path, CHECKPOINT_KIND)
 
 
-def load_policy(path: str | os.PathLike[str]) -> PolicyModel:
-    """Read a policy written by :func:`save_policy`; the file holds everything needed."""
-    state, config, (obs_dim, act_dim) = load_model_file(
-        path, CHECKPOINT_KIND, lambda fields: PolicyConfig(**fields), "obs_dim", "act_dim"
-    )
+def _checkpoint_shapes(config: PolicyConfig, obs_dim: int, act_dim: int) -> dict[str, Any]:
     in_dim = obs_dim + int(config.conditioned)
-    expected = jax.eval_shape(lambda: _init_params(config, jax.random.key(0), in_dim, act_dim))
-    shapes = {
-        "params": jax.tree.map(lambda spec: spec.shape, expected),
+    return {
+        "params": lambda: _init_params(config, jax.random.key(0), in_dim, act_dim),
         "obs_mean": (obs_dim,),
         "obs_std": (obs_dim,),
         "ret_mean": (),
         "ret_std": (),
     }
-    return PolicyModel(config=config, **restore_arrays(state, shapes, path))
+
+
+def load_policy(path: str | os.PathLike[str]) -> PolicyModel:
+    """Read a policy written by :func:`save_policy`; the file holds everything needed."""
+    _, config, arrays = load_model_file(path, CHECKPOINT_KIND, PolicyConfig, _checkpoint_shapes)
+    return PolicyModel(config=config, **arrays)

@@ -124,33 +124,51 @@ def restore_arrays(
 def save_model_file(
     path: str | os.PathLike[str],
     kind: str,
-    state: Any,
-    config: dict[str, Any],
+    model: Any,
+    fields: tuple[str, ...],
     metadata: dict[str, Any] | None = None,
-    **facts: Any,
 ) -> None:
-    """Write a trained model of ``kind``: its arrays, its config (JSON), facts such as
-    ``obs_dim`` and the caller's JSON-able metadata (``user``)."""
+    """Write a trained model of ``kind``: the arrays ``fields`` of ``model``, its config
+    (``model.config.to_json()``), ``obs_dim``/``act_dim`` and JSON-able ``metadata``."""
     import jax
 
-    info = {"kind": kind, "config": config, **facts, "user": metadata or {}}
+    state = {name: getattr(model, name) for name in fields}
+    info = {
+        "kind": kind,
+        "config": model.config.to_json(),
+        "obs_dim": model.obs_dim,
+        "act_dim": model.act_dim,
+        "user": metadata or {},
+    }
     save_checkpoint(path, jax.device_get(state), info)
 
 
 def load_model_file(
-    path: str | os.PathLike[str], kind: str, build_config: Any, *facts: str
-) -> tuple[dict[str, Any], Any, list[int]]:
-    """Read a :func:`save_model_file` file: ``(state, config, [int(fact) for fact in facts])``.
+    path: str | os.PathLike[str],
+    kind: str,
+    config_class: Any,
+    shapes: Any,
+) -> tuple[dict[str, Any], Any, dict[str, Any]]:
+    """Read a :func:`save_model_file` file: ``(state, config, arrays)``.
 
-    ``build_config(fields)`` rebuilds the config; a bad config or fact is a :class:`DataError`.
+    ``shapes(config, obs_dim, act_dim)`` gives the expected shape tree of the arrays (its
+    ``params`` entry may be a function returning initial parameters: their shapes are used);
+    ``arrays`` are those entries as checked float32 JAX arrays. A bad config, name, shape or
+    dtype is a :class:`DataError` naming the file.
     """
+    import jax
+
     state, info = load_kind(path, kind)
     try:
-        config = build_config(info["config"])
-        values = [int(info[name]) for name in facts]
+        config = config_class(**info["config"])
+        obs_dim, act_dim = int(info["obs_dim"]), int(info["act_dim"])
     except (KeyError, TypeError, ValueError, SuperbError) as error:
         raise DataError("config", f"invalid {kind} config: {error}", str(path)) from None
-    return state, config, values
+    expected = shapes(config, obs_dim, act_dim)
+    if callable(expected.get("params")):
+        params = jax.eval_shape(expected["params"])
+        expected["params"] = jax.tree.map(lambda spec: spec.shape, params)
+    return state, config, restore_arrays(state, expected, path)
 
 
 def read_user_metadata(path: str | os.PathLike[str], kind: str) -> dict[str, Any]:
