@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from superb.agents.rvs import PolicyConfig, _init_params, _optimizer, _train_epoch
+from superb.agents.rvs import PolicyConfig, _train_epoch, create
 
 
 def _layer_shapes(in_dim: int, hidden: tuple[int, ...], act_dim: int) -> list[tuple[int, int]]:
@@ -65,24 +65,15 @@ def policy_throughput(
     inputs = jnp.asarray(rng.standard_normal((n, in_dim)), jnp.float32)
     actions = jnp.asarray(rng.uniform(-1, 1, (n, act_dim)), jnp.float32)
     key = jax.random.key(0)
-    params = _init_params(config, key, in_dim, act_dim)
-    opt_state = _optimizer(config).init(params)
-    state = {"params": params, "opt_state": opt_state}
+    state = {"train": create(config, key, in_dim, act_dim)}
 
     def epoch() -> None:
-        # params and opt_state are donated: keep the returned buffers for the next call
-        p, o, loss = _train_epoch(
-            state["params"],
-            state["opt_state"],
-            inputs,
-            actions,
-            key,
-            config=config,
-            batch_size=batch_size,
-            steps=steps,
+        # the train state is donated: keep the returned buffers for the next call
+        new, info = _train_epoch(
+            state["train"], inputs, actions, key, config=config, batch_size=batch_size, steps=steps
         )
-        loss.block_until_ready()
-        state["params"], state["opt_state"] = p, o
+        info["loss"].block_until_ready()
+        state["train"] = new
 
     seconds = _best_time(epoch, repeats)
     flops_per_sample = 6 * sum(i * o for i, o in _layer_shapes(in_dim, hidden, act_dim))

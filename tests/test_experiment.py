@@ -271,7 +271,7 @@ def test_iql_column_uses_the_label_discount(
     data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The quick preset's IQL follows the run's label discount (the registry's 0.997 for the
-    point mazes, DESIGN.md section 4), is evaluated like the RvS columns and gets its own
+    point mazes, docs/design-notes.md), is evaluated like the RvS columns and gets its own
     column in the table."""
     from superb.agents.iql import load_iql
 

@@ -88,3 +88,20 @@ def test_rooms_import_only_the_rooms_below() -> None:
 
 def test_every_room_is_known() -> None:
     assert {room(m) for m in GRAPH} <= set(ALLOWED)
+
+
+def test_the_project_text_points_to_nothing_outside_it() -> None:
+    """Code, tests, docs and READMEs never cite a file outside the repository."""
+    root = SRC.parents[1]
+    outside = ("DESIGN" + ".md", "../" + "shared")
+    texts = [root / "README.md", root / "Makefile", root / "pyproject.toml"]
+    for folder in ("src", "tests", "docs", "benchmarks", "experiments"):
+        texts += [p for p in (root / folder).rglob("*") if p.suffix in (".py", ".md", ".toml")]
+    cited = [
+        f"{path.relative_to(root)}: {word}"
+        for path in texts
+        if "egg-info" not in str(path)
+        for word in outside
+        if word in path.read_text(encoding="utf-8", errors="replace")
+    ]
+    assert not cited, cited

@@ -17,7 +17,7 @@ End-of-episode rules (``rule``):
     were near the goal (the return after a timeout is taken to be 0, the best possible), the
     return model learns that every state is near the goal and augmentation inflates all labels;
     measured on OGBench-style point-maze stitch data, every method then scores 0
-    (DESIGN.md section 9). Bootstrapping the timeout fixes that.
+    (docs/design-notes.md). Bootstrapping the timeout fixes that.
 """
 
 from __future__ import annotations

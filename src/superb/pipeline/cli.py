@@ -506,9 +506,13 @@ def _setup_logging(quiet: bool, level: str) -> None:
 @app.command("run")
 def run(
     dataset: Annotated[str, typer.Option(help="Dataset name or path.")] = DEMO_DATASET,
-    methods: Annotated[str, typer.Option(help="Comma list of bc, pbc, rvs, superb, iql.")] = (
-        "bc,rvs,superb"
-    ),
+    methods: Annotated[
+        str,
+        typer.Option(
+            help="Comma list of bc, pbc, rvs, superb, iql, and Table 2's ablations "
+            "superb-keep-original, superb-static, superb-undiscounted."
+        ),
+    ] = ("bc,rvs,superb"),
     iterations: Annotated[str, typer.Option(help="SUPERB iteration counts, e.g. 1,2,3.")] = (
         "1,2,3"
     ),
