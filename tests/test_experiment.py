@@ -364,3 +364,16 @@ def test_table2_ablations_are_columns_of_their_own(
     assert (seed / "qrn-undiscounted-1.msgpack").is_file()
     table = (run_dir / "results.md").read_text()
     assert "SB(1) keep-orig" in table and "SB(1) static" in table and "SB(1) undisc." in table
+
+
+def test_metrics_log_drops_a_half_written_last_line(tmp_path: Path) -> None:
+    from superb.pipeline.metrics import MetricsLog
+
+    whole = {"kind": "eval", "seed": 0, "column": "bc", "epoch": 1, "score": 0.0}
+    (tmp_path / "metrics.jsonl").write_text(json.dumps(whole) + '\n{"kind": "ev')
+    log = MetricsLog(tmp_path)
+    assert log.records == [whole]
+    log.add({"seed": 0, "column": "bc", "epoch": 2, "score": 5.0})
+    log.close()
+    lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["epoch"] for line in lines] == [1, 2]

@@ -1,7 +1,9 @@
 """superb: offline RL via supervised learning with SUPERB return augmentation.
 
 Paster, Pitis, McIlraith, Ba: "Return Augmentation gives Supervised RL Temporal
-Compositionality". The package is organised as one module per pipeline stage; see README.md.
+Compositionality". The package is laid out as rooms, each importing only the rooms below it:
+``common`` and ``errors``, then ``data``, then ``core`` (the method) and ``agents``, ``envs``,
+``tabular``, and on top ``pipeline`` (``superb run`` and the CLI); see docs/architecture.md.
 """
 
 from superb.errors import DataError, SuperbError

@@ -33,8 +33,12 @@ class MetricsLog:
     def __post_init__(self) -> None:
         path = self.run_dir / "metrics.jsonl"
         if path.exists():
-            lines = path.read_text(encoding="utf-8").splitlines()
-            self.records = [json.loads(line) for line in lines if line.strip()]
+            lines = [line for line in path.read_text(encoding="utf-8").splitlines() if line]
+            self.records = [json.loads(line) for line in lines[:-1]]
+            try:
+                self.records += [json.loads(line) for line in lines[-1:]]
+            except json.JSONDecodeError:  # a run killed while appending: drop its half line
+                write_text(path, "".join(line + "\n" for line in lines[:-1]))
         try:
             from tensorboardX import SummaryWriter
 
