@@ -179,3 +179,36 @@ def test_bad_command_line_input(
 def test_bad_cli_corpus_covers_every_file() -> None:
     named = {a.split("/")[1] for c in BAD_CLI_CASES for a in c["args"] if a.startswith("{bad}/")}
     assert {p.name for p in BAD_CLI.iterdir()} - {"EXPECTED.json"} == named
+
+
+def test_column_keys_parse_strictly() -> None:
+    from superb.errors import SuperbError
+    from superb.pipeline.columns import Column
+
+    assert Column.parse("sb12-keep-original") == Column("sb", 12, "keep-original")
+    assert Column.parse("pbc") == Column("pbc")
+    for bad in ("sb1-", "bc-", "sb02", "sb", "sb100", "sb1-sideways", "iql-static"):
+        with pytest.raises(SuperbError):
+            Column.parse(bad)
+    # seed indices stay those of the old layout, and distinct
+    keys = ["bc", "pbc", "rvs", "iql", *(f"sb{n}{v}" for n in range(1, 100) for v in
+            ("", "-keep-original", "-static", "-undiscounted"))]  # fmt: skip
+    indices = [Column.parse(k).seed_index for k in keys]
+    assert indices[:4] == [0, 1, 2, 3] and Column.parse("sb3").seed_index == 13
+    assert len(set(indices)) == len(indices)
+
+
+def test_config_digest_survives_the_json_round_trip(tmp_path: Path) -> None:
+    """An int given for a float field (a library user's replace(...)) reads back as a float:
+    the run must still resume."""
+    import dataclasses
+
+    from superb.pipeline.config import get_preset
+    from superb.pipeline.plan import RunPlan
+    from superb.pipeline.rundir import load_run_config, save_run_config
+
+    config = get_preset("quick")
+    config = dataclasses.replace(config, targets=dataclasses.replace(config.targets, delta=0))
+    save_run_config(tmp_path, RunPlan(dataset="pointmaze-medium-stitch-singletask"), config)
+    plan, loaded = load_run_config(tmp_path)
+    assert loaded.targets.delta == 0.0 and plan.dataset == "pointmaze-medium-stitch-singletask"

@@ -262,7 +262,8 @@ class _Value(nn.Module):
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> jax.Array:
-        return _mlp(self.hidden, 1)(observations)[..., 0]
+        # "_MLP_0": the auto-name of the original module, which seeds its initialisation
+        return _mlp(self.hidden, 1, name="_MLP_0")(observations)[..., 0]
 
 
 class _TwinCritic(nn.Module):
@@ -287,7 +288,7 @@ class _Actor(nn.Module):
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-        mean = _mlp(self.hidden, self.act_dim)(observations)
+        mean = _mlp(self.hidden, self.act_dim, name="_MLP_0")(observations)
         if self.tanh_mean:
             mean = jnp.tanh(mean)
         log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))

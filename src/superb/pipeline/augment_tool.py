@@ -39,6 +39,8 @@ def augment_dataset(
 
     if iterations < 1:
         raise SuperbError(f"--iterations must be >= 1, got {iterations}")
+    if seed < 0 or data_seed < 0:
+        raise SuperbError(f"--seed and --data-seed must be >= 0, got {seed} and {data_seed}")
     if Path(target).exists():
         raise SuperbError(f"{target} exists; choose another output or remove it")
     config = apply_overrides(get_preset(preset), overrides or [])

@@ -551,6 +551,24 @@ def run(
     _setup_logging(quiet, log_level)
     start = time.perf_counter()
     if resume is not None:
+        given = {
+            "--dataset": dataset != DEMO_DATASET,
+            "--methods": methods != "bc,rvs,superb",
+            "--iterations": iterations != "1,2,3",
+            "--seeds": seeds != "1",
+            "--preset": preset != "quick",
+            "--config": config_file is not None,
+            "--set": bool(overrides),
+            "--data-size": data_size is not None,
+            "--data-seed": data_seed != 0,
+            "--episodes": episodes is not None,
+            "--eval-every": eval_every != 0,
+        }
+        if extra := [name for name, is_given in given.items() if is_given]:
+            raise SuperbError(
+                f"--resume continues a run with the settings in its config.json; "
+                f"leave out {', '.join(extra)} (or start a new run)"
+            )
         plan, config = load_run_config(resume)
         run_dir = resume
         typer.echo(f"Resuming {run_dir}")

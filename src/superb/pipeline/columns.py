@@ -16,11 +16,14 @@ requested iteration count, and each Table-2 ablation of the paper is a method of
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from superb.errors import SuperbError
 
-__all__ = ["METHODS", "VARIANTS", "Column", "expand_methods"]
+__all__ = ["MAX_ITERATIONS", "METHODS", "VARIANTS", "Column", "expand_methods"]
+
+MAX_ITERATIONS = 99  # seed indices: 10 + n + a variant's offset (100, 200, 300) stay distinct
 
 # kind -> (display name, table position, seed index); SB(n) sits between RvS and IQL.
 _KINDS: dict[str, tuple[str, int, int]] = {
@@ -61,18 +64,20 @@ class Column:
             raise SuperbError(f"unknown column kind '{self.kind}'")
         if self.variant not in VARIANTS or (self.variant and self.kind != "sb"):
             raise SuperbError(f"unknown column variant '{self.variant}' for '{self.kind}'")
-        if (self.kind == "sb") != (self.n >= 1):
-            raise SuperbError(f"column '{self.kind}' with {self.n} iterations")
+        if (self.kind == "sb") != (1 <= self.n <= MAX_ITERATIONS):
+            raise SuperbError(
+                f"column '{self.kind}' with {self.n} iterations (SUPERB: 1..{MAX_ITERATIONS})"
+            )
 
     @classmethod
     def parse(cls, key: str) -> Column:
         """``"sb2-keep-original"`` -> ``Column("sb", 2, "keep-original")``."""
-        head, _, variant = key.partition("-")
-        if head.startswith("sb") and head[2:].isdigit():
-            return cls("sb", int(head[2:]), variant)
-        if variant:
+        match = re.fullmatch(r"sb([1-9][0-9]?)(?:-([a-z-]+))?|([a-z]+)", key)
+        if match is None:
             raise SuperbError(f"unknown column '{key}'")
-        return cls(head)
+        if match.group(3):
+            return cls(match.group(3))
+        return cls("sb", int(match.group(1)), match.group(2) or "")
 
     @property
     def key(self) -> str:

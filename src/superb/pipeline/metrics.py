@@ -17,11 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from superb.common import jsonio
 from superb.common.atomic import write_text
+from superb.errors import SuperbError
 
 __all__ = ["MetricsLog"]
 
-TENSORBOARD_KEYS = ("score", "success", "final_distance", "return", "loss")
+TENSORBOARD_KEYS = ("score", "success", "final_distance", "return")
 
 
 @dataclass
@@ -31,14 +33,7 @@ class MetricsLog:
     writer: Any = None
 
     def __post_init__(self) -> None:
-        path = self.run_dir / "metrics.jsonl"
-        if path.exists():
-            lines = [line for line in path.read_text(encoding="utf-8").splitlines() if line]
-            self.records = [json.loads(line) for line in lines[:-1]]
-            try:
-                self.records += [json.loads(line) for line in lines[-1:]]
-            except json.JSONDecodeError:  # a run killed while appending: drop its half line
-                write_text(path, "".join(line + "\n" for line in lines[:-1]))
+        self.records = _read_records(self.run_dir / "metrics.jsonl")
         try:
             from tensorboardX import SummaryWriter
 
@@ -55,13 +50,15 @@ class MetricsLog:
         record = {"kind": "eval", **record}
         self.records.append(record)
         with self._jsonl.open("a", encoding="utf-8") as handle:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
+            handle.write(jsonio.dumps(record) + "\n")
         if self.writer is not None:
             tag = f"seed{record['seed']}/{record['column']}"
             step = record.get("epoch", record.get("step", 0))
-            for key in TENSORBOARD_KEYS:
+            keys = TENSORBOARD_KEYS if record["kind"] == "eval" else sorted(record)
+            for key in keys:
                 value = record.get(key)
-                if isinstance(value, float) and math.isfinite(value):
+                scalar = isinstance(value, float) and math.isfinite(value)
+                if scalar and key not in ("seed", "step", "epoch"):
                     self.writer.add_scalar(f"{tag}/{record['kind']}_{key}", value, step)
 
     def discard(self, seed: int, column: str) -> None:
@@ -69,7 +66,7 @@ class MetricsLog:
         kept = [r for r in self.records if (r.get("seed"), r.get("column")) != (seed, column)]
         if len(kept) != len(self.records):
             self.records = kept
-            write_text(self._jsonl, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
+            write_text(self._jsonl, "".join(jsonio.dumps(r) + "\n" for r in kept))
 
     def flush(self) -> None:
         """Rewrite ``metrics.csv`` (evaluations) and flush TensorBoard."""
@@ -87,3 +84,24 @@ class MetricsLog:
         self.flush()
         if self.writer is not None:
             self.writer.close()
+
+
+def _read_records(path: Path) -> list[dict[str, Any]]:
+    """The records of ``path``; a last line that a killed run left unfinished (no newline at
+    the end of the file) is dropped and the file rewritten without it."""
+    if not path.exists():
+        return []
+    text = path.read_text(encoding="utf-8")
+    lines = text.split("\n")
+    complete, partial = lines[:-1], lines[-1]  # partial: "" when the file ends in a newline
+    records = []
+    for number, line in enumerate(complete, start=1):
+        if not line.strip():
+            continue
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            raise SuperbError(f"{path}: line {number} is not a JSON record") from None
+    if partial:
+        write_text(path, "".join(line + "\n" for line in complete if line.strip()))
+    return records

@@ -28,10 +28,14 @@ class RunPlan:
     def __post_init__(self) -> None:
         if not self.methods:
             raise SuperbError("choose at least one method")
-        expand_methods(self.methods, self.iterations)  # unknown methods fail here
         uses_superb = any(m.startswith("superb") for m in self.methods)
-        if uses_superb and (not self.iterations or min(self.iterations) < 1):
-            raise SuperbError("superb needs iteration counts >= 1, e.g. --iterations 1,2,3")
+        if uses_superb and (
+            not self.iterations or min(self.iterations) < 1 or max(self.iterations) > 99
+        ):
+            raise SuperbError(
+                f"--iterations must be counts in 1..99, e.g. 1,2,3, got {self.iterations}"
+            )
+        expand_methods(self.methods, self.iterations)  # unknown methods fail here
         if not self.seeds:
             raise SuperbError("choose at least one seed")
         if not all(is_int(s) and s >= 0 for s in self.seeds):

@@ -26,9 +26,13 @@ __all__ = ["load_results", "plot_all", "results_table"]
 def load_results(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / "results.json"
     try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (FileNotFoundError, NotADirectoryError):
         raise SuperbError(f"{path}: no such file (is {run_dir} a finished run?)") from None
+    except OSError as error:
+        raise SuperbError(f"{path}: cannot read: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise SuperbError(f"{path}: not UTF-8 text") from None
     except json.JSONDecodeError as error:
         raise SuperbError(f"{path}: not valid JSON ({error.msg})") from None
 
@@ -112,7 +116,9 @@ def diagnostics_table(result: dict[str, Any]) -> str:
     rows = []
     for seed, per_iteration in sorted(result.get("label_statistics", {}).items()):
         for n, stats in enumerate(per_iteration):
-            rows.append([seed, n, *(stats.get(key, float("nan")) for key, _ in columns)])
+            # null in results.json (strict JSON) is a missing value
+            values = (stats.get(key) for key, _ in columns)
+            rows.append([seed, n, *(float("nan") if v is None else v for v in values)])
     if not rows:
         return ""
     present = [i for i, (key, _) in enumerate(columns) if any(np.isfinite(r[2 + i]) for r in rows)]

@@ -25,14 +25,13 @@ every stage is deterministic given the seed, so the results equal an uninterrupt
 
 from __future__ import annotations
 
-import json
 import logging
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from superb.common import jsonio
 from superb.common.atomic import write_text
 from superb.core.augment import SuperbResult
 from superb.pipeline.columns import Column
@@ -48,7 +47,7 @@ from superb.pipeline.stages import (
     superb_stage,
 )
 
-__all__ = ["Inputs", "prepare_inputs", "run_experiment", "strict_json"]
+__all__ = ["Inputs", "prepare_inputs", "run_experiment"]
 
 log = logging.getLogger("superb")
 
@@ -75,17 +74,6 @@ def prepare_inputs(plan: RunPlan, config: SuperbConfig, *, progress: bool = True
     setup = resolve_labels(config, spec, data)
     truth = task_true_values(data, spec, setup.gamma) if spec is not None else None
     return Inputs(data, spec, setup, truth)
-
-
-def strict_json(value: Any) -> Any:
-    """``value`` with every NaN or infinite float replaced by None (strict JSON has none)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [strict_json(v) for v in value]
-    return value
 
 
 def _label_runs(ctx: Context, seed: int, cols: list[Column]) -> dict[str, SuperbResult]:
@@ -157,8 +145,7 @@ def run_experiment(
         "floor": inputs.setup.floor,
         "wall_seconds": time.perf_counter() - start,
     }
-    text = json.dumps(strict_json(results), indent=1, sort_keys=True, allow_nan=False)
-    write_text(run_dir / "results.json", text)
+    write_text(run_dir / "results.json", jsonio.dumps(results, indent=1))
     diagnostics = diagnostics_table(results)
     table = results_table([results]) + ("\n\n" + diagnostics if diagnostics else "")
     write_text(run_dir / "results.md", table + "\n")

@@ -34,7 +34,9 @@ def _payload(plan: RunPlan, config: SuperbConfig) -> dict[str, object]:
 
 
 def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
-    """SHA-256 of the resolved plan and config (canonical JSON)."""
+    """SHA-256 of the resolved plan and config as ``config.json`` holds them (canonical JSON
+    of the config read back, so that e.g. an int in a float field digests as its float)."""
+    config = config_from_dict(config_to_dict(config))
     text = json.dumps(_payload(plan, config), sort_keys=True)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 

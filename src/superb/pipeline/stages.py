@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from superb.common import jsonio
 from superb.common.atomic import atomic_path, write_text
 from superb.common.seeding import stage_seed
 from superb.core.augment import LabelSetup, SuperbResult, label_setup, run_superb
@@ -152,13 +153,16 @@ def superb_stage(ctx: Context, seed: int, iterations: int, variant: str = "") ->
     setup = undiscounted_setup(ctx.data) if variant == "undiscounted" else ctx.setup
 
     def load_model(n: int) -> Any:
-        return _verified(folder / f"{prefix}{n}.msgpack", load_qrn)
+        model = _verified(folder / f"{prefix}{n}.msgpack", load_qrn)
+        if model is None:  # to be fitted: drop what a killed fit logged
+            ctx.metrics.discard(seed, f"{prefix}{n}")
+        return model
 
     def save_model(n: int, model: Any) -> None:
         save_qrn(folder / f"{prefix}{n}.msgpack", model, {"iteration": n, "seed": seed})
 
     def log_fit(n: int, epoch: int, info: dict[str, float]) -> None:
-        name = f"{prefix}{n}".removesuffix("-")
+        name = f"{prefix}{n}"
         _train_logger(ctx, seed, name)(epoch, info)
 
     result = configured_superb(
@@ -396,7 +400,7 @@ def policy_stage(
         folder / f"policy-{column.key}.msgpack", model, {"column": column.key, "seed": seed}
     )
     record = _column_record(column, seed, evaluations, time.perf_counter() - start)
-    write_text(folder / f"{column.key}.json", json.dumps(record, indent=1, sort_keys=True))
+    write_text(folder / f"{column.key}.json", jsonio.dumps(record, indent=1))
     ctx.metrics.flush()
     return record
 
@@ -448,6 +452,6 @@ def iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
         evaluations.append(record)
         ctx.metrics.add(record)
     result = _column_record(column, seed, evaluations, time.perf_counter() - start)
-    write_text(folder / "iql.json", json.dumps(result, indent=1, sort_keys=True))
+    write_text(folder / "iql.json", jsonio.dumps(result, indent=1))
     ctx.metrics.flush()
     return result
