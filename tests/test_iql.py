@@ -416,3 +416,33 @@ def test_invalid_training_inputs_raise() -> None:
         train_iql(obs, actions, bad, next_obs, masks, TINY, 0)
     with pytest.raises(SuperbError, match="config"):
         train_iql(obs, actions, rewards, next_obs, masks, {"steps": 1}, 0)
+
+
+def test_public_update_is_one_step_of_the_trainer() -> None:
+    """create + update, the agent API, take the same step as the scanned trainer's first."""
+    import jax.numpy as jnp
+
+    from superb.agents import iql
+
+    config = iql.IQLConfig(hidden=(8,), steps=1, chunk_steps=1, batch_size=4)
+    key = jax.random.key(0)
+    rng = np.random.default_rng(0)
+    batch = {
+        "observations": jnp.asarray(rng.normal(size=(4, 3)), jnp.float32),
+        "actions": jnp.asarray(rng.uniform(-1, 1, (4, 2)), jnp.float32),
+        "rewards": jnp.asarray(rng.normal(size=4), jnp.float32),
+        "next_observations": jnp.asarray(rng.normal(size=(4, 3)), jnp.float32),
+        "masks": jnp.ones(4, jnp.float32),
+    }
+    state = iql.create(config, key, 3, 2)
+    new, info = iql.update(state, batch, config)
+    params, _, reference = iql._update(state.params, state.opt_states, batch, config)
+    for a, b in zip(jax.tree.leaves(new.params), jax.tree.leaves(params), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
+    assert set(info) == set(iql.HISTORY_KEYS)
+    assert float(info["critic_loss"]) == pytest.approx(float(reference["critic_loss"]), rel=1e-6)
+    changed = [
+        not np.array_equal(np.asarray(a), np.asarray(b))
+        for a, b in zip(jax.tree.leaves(new.params), jax.tree.leaves(state.params), strict=True)
+    ]
+    assert any(changed)

@@ -103,6 +103,7 @@ __all__ = [
     "HISTORY_KEYS",
     "IQLConfig",
     "IQLModel",
+    "TrainState",
     "act",
     "create",
     "expectile_loss",
@@ -436,17 +437,28 @@ def _update(
     return new_params, new_opt, info
 
 
-def create(
-    config: IQLConfig, key: jax.Array, obs_dim: int, act_dim: int
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Fresh ``(params, optimiser states)`` of actor, twin critic, target critic and value."""
+@struct.dataclass
+class TrainState:
+    """What training updates: the four networks' parameters and the three optimiser states."""
+
+    params: dict[str, Any]
+    opt_states: dict[str, Any]
+
+
+def create(config: IQLConfig, key: jax.Array, obs_dim: int, act_dim: int) -> TrainState:
+    """Fresh actor, twin critic, target critic (a copy of the critic) and value."""
     params = _init_params(config, key, obs_dim, act_dim)
-    return params, _init_opt_states(config, params)
+    return TrainState(params, _init_opt_states(config, params))
 
 
-update = jax.jit(_update, static_argnames="config")
-update.__doc__ = """One IQL update on a batch of normalised transitions ``{observations, actions,
-rewards, next_observations, masks}``: ``(params, opt_states, info)`` (info: HISTORY_KEYS)."""
+@functools.partial(jax.jit, static_argnames="config")
+def update(
+    state: TrainState, batch: dict[str, jax.Array], config: IQLConfig
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    """One IQL update on a batch of normalised transitions ``{observations, actions, rewards,
+    next_observations, masks}``: ``(new state, info)`` with the :data:`HISTORY_KEYS`."""
+    params, opt_states, info = _update(state.params, state.opt_states, batch, config)
+    return TrainState(params, opt_states), info
 
 
 @functools.partial(
@@ -580,7 +592,8 @@ def train_iql(
         "masks": as32(mask),
     }
     init_key, sample_key = jax.random.split(jax.random.key(seed))
-    params, opt_states = create(config, init_key, obs.shape[1], acts.shape[1])
+    state = create(config, init_key, obs.shape[1], acts.shape[1])
+    params, opt_states = state.params, state.opt_states
 
     history: dict[str, list[Any]] = {key: [] for key in (*HISTORY_KEYS, "step")}
     bar = tqdm(total=config.steps, desc="iql", unit="step", disable=not progress)
