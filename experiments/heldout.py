@@ -8,9 +8,10 @@ tasks 2-5 of the medium stitch maze and tasks 1-5 of the large one, dataset seed
 training seeds 3, 4, 5, with the columns BC, %BC, RvS and SB(1..3). One job is one
 ``superb run`` of one (task, dataset seed, training seed), so an interrupted check loses at
 most one job; rerunning the same command skips what is recorded in ``OUT/rows.jsonl``, and
-``OUT/results.md`` holds the tables (success mean ± std over runs, final distance, wall time
-per job). Training seeds run in the outer loop: the first pass covers every task and dataset
-seed with one training seed. Example (about 2.5 min per job on the 2-core machine):
+``OUT/heldout.md`` holds the tables (success mean ± std over runs per task and per maze,
+final distance, wall time per job; ``OUT/results.md`` the study's own layout). Training
+seeds run in the outer loop: the first pass covers every task and dataset seed with one
+training seed. Example (about 2.5 min per job on the 2-core machine, 81 jobs in all):
 
     SUPERB_DATA=/tmp/heldout/data .venv/bin/python experiments/heldout.py --out /tmp/heldout
 """
@@ -23,8 +24,9 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import numpy as np
 from screen_demo import load_rows, run_superb
-from study import summarize, write_outputs
+from study import column_name, summarize, write_outputs
 
 TASKS = {
     **{f"medium-task{k}": f"pointmaze-medium-stitch-singletask-task{k}" for k in (2, 3, 4, 5)},
@@ -52,6 +54,68 @@ def run_job(task: str, data_seed: int, train_seed: int, out: Path, episodes: int
     return row
 
 
+COLUMNS = ("bc", "pbc", "rvs", "sb1", "sb2", "sb3")
+
+
+def _cells(rows: list[dict[str, Any]], key: str) -> list[str]:
+    """Per column: success mean ± std over runs and, with ``key="dist"``, mean distance."""
+    cells = []
+    for column in COLUMNS:
+        values = np.array([s[key] for r in rows for s in r["columns"].get(column, [])], float)
+        if values.size == 0:
+            cells.append("")
+        elif key == "success":
+            cells.append(f"{values.mean():.0f} ± {values.std():.0f}")
+        else:
+            cells.append(f"{values.mean():.1f}")
+    return cells
+
+
+def heldout_tables(rows: list[dict[str, Any]]) -> str:
+    """Success and final distance per task and per maze, over every (data, training) seed run."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for task in TASKS:
+        if task_rows := [r for r in rows if r["dataset"] == task]:
+            groups[task] = task_rows
+    for maze in ("medium", "large"):
+        if maze_rows := [r for r in rows if r["dataset"].startswith(maze)]:
+            groups[f"**{maze}, all tasks**"] = maze_rows
+    head = ["task", "runs", *map(column_name, COLUMNS), "best SB(n) (hindsight)", "s / job"]
+    lines = [
+        "Success % (mean ± std over runs; one run = one dataset seed x one training seed, "
+        "20 evaluation episodes):",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for name, group in groups.items():
+        means = {
+            c: np.mean([s["success"] for r in group for s in r["columns"].get(c, [])])
+            for c in ("sb1", "sb2", "sb3")
+        }
+        best = max(means, key=lambda c: means[c])
+        best_text = column_name(best) if means[best] > 0 else "none reaches the goal"
+        wall = np.mean([r["wall_s"] for r in group])
+        cells = [name, str(len(group)), *_cells(group, "success"), best_text, f"{wall:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    head = ["task", *map(column_name, COLUMNS)]
+    lines += [
+        "",
+        "Mean final distance to the goal (success tolerance 1.0):",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for name, group in groups.items():
+        lines.append("| " + " | ".join([name, *_cells(group, "dist")]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_all(out: Path, rows: list[dict[str, Any]]) -> None:
+    write_outputs(out, rows)
+    (out / "heldout.md").write_text(heldout_tables(rows))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tasks", default=",".join(TASKS), help=f"comma list of {list(TASKS)}")
@@ -59,6 +123,7 @@ def main() -> None:
     parser.add_argument("--train-seeds", default="3,4,5")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("/tmp/heldout"))
+    parser.add_argument("--table-only", action="store_true", help="rewrite the tables only")
     opts = parser.parse_args()
     tasks = [t for t in opts.tasks.split(",") if t]
     unknown = [t for t in tasks if t not in TASKS]
@@ -66,6 +131,9 @@ def main() -> None:
         parser.error(f"unknown tasks: {unknown}")
     opts.out.mkdir(parents=True, exist_ok=True)
     rows = load_rows(opts.out)
+    if opts.table_only:
+        write_all(opts.out, rows)
+        return
     for train_seed in (int(s) for s in opts.train_seeds.split(",")):
         for data_seed in (int(s) for s in opts.data_seeds.split(",")):
             for task in tasks:
@@ -79,9 +147,9 @@ def main() -> None:
                     print(f"[heldout] {error}", flush=True)
                     continue
                 rows.append(row)
-                write_outputs(opts.out, rows)
+                write_all(opts.out, rows)
                 print(f"[heldout] {key}: done in {row['wall_s']:.0f} s", flush=True)
-    write_outputs(opts.out, rows)
+    write_all(opts.out, rows)
 
 
 if __name__ == "__main__":
