@@ -24,6 +24,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/relabel.py
 	$(BIN)/python benchmarks/throughput.py
 	$(BIN)/python benchmarks/generation.py
+	$(BIN)/python benchmarks/periodic_eval.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks experiments
