@@ -9,7 +9,8 @@ training seeds 3, 4, 5, with the columns BC, %BC, RvS and SB(1..3). One job is o
 ``superb run`` of one (task, dataset seed, training seed), so an interrupted check loses at
 most one job; rerunning the same command skips what is recorded in ``OUT/rows.jsonl``, and
 ``OUT/heldout.md`` holds the tables (success mean ± std over runs per task and per maze,
-final distance, wall time per job; ``OUT/results.md`` the study's own layout). Training
+final distance, wall time per job; ``OUT/results.md`` the study's own layout) and
+``OUT/heldout.png`` the success per task as bars. Training
 seeds run in the outer loop: the first pass covers every task and dataset seed with one
 training seed. Example (about 2.5 min per job on the 2-core machine, 81 jobs in all):
 
@@ -111,9 +112,43 @@ def heldout_tables(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot_heldout(rows: list[dict[str, Any]], path: Path) -> None:
+    """Grouped bars: success per task for every column, mean ± std over runs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = [t for t in TASKS if any(r["dataset"] == t for r in rows)]
+    if not tasks:
+        return
+    fig, ax = plt.subplots(figsize=(11, 4))
+    width = 0.8 / len(COLUMNS)
+    for k, column in enumerate(COLUMNS):
+        values = [
+            [s["success"] for r in rows if r["dataset"] == t for s in r["columns"].get(column, [])]
+            for t in tasks
+        ]
+        mean = [np.mean(v) if v else np.nan for v in values]
+        std = [np.std(v) if v else 0.0 for v in values]
+        x = np.arange(len(tasks)) + (k - (len(COLUMNS) - 1) / 2) * width
+        ax.bar(x, mean, width, yerr=std, capsize=2, label=column_name(column))
+    runs = len(rows) // len(tasks)
+    ax.set_xticks(np.arange(len(tasks)), tasks, rotation=20)
+    ax.set_ylabel("success % (mean ± std over runs)")
+    ax.set_ylim(0, 105)
+    fig.suptitle(f"The quick preset on held-out tasks and seeds (about {runs} runs per task)")
+    ax.legend(ncol=len(COLUMNS), fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0))
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def write_all(out: Path, rows: list[dict[str, Any]]) -> None:
     write_outputs(out, rows)
     (out / "heldout.md").write_text(heldout_tables(rows))
+    plot_heldout(rows, out / "heldout.png")
 
 
 def main() -> None:
