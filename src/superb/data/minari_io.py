@@ -9,6 +9,16 @@ step's ``next_observations``. Dict observations are reduced to their ``observati
 when they have one (goal keys are dropped: the tasks here are single-task), otherwise their
 entries are concatenated in key order. Per-step ``infos`` become extras ``infos/<key>``; those
 with ``T + 1`` entries keep the first ``T`` (each accompanies the observation it follows).
+
+One dict layout maps onto the D4RL one instead: AntMaze (``D4RL/antmaze/*``, Gymnasium-
+Robotics' ``AntMaze_*``), whose ``observation`` (27) is the ant's ``qpos[2:15]`` and
+``qvel[:14]`` and whose ``achieved_goal`` (2) is the torso's xy, ``qpos[:2]``. D4RL's
+``antmaze-*-v2`` observations are ``qpos[:15]`` then ``qvel[:14]`` (29), so a dict with exactly
+the keys ``observation`` (27 features), ``achieved_goal`` (2) and ``desired_goal`` becomes
+``[achieved_goal, observation]``: the same 29 numbers in D4RL's order (without the xy the
+ant would not know where it is in the maze). Other dicts are read as before; PointMaze's
+``observation`` (x, y, vx, vy) already is D4RL maze2d's layout. Minari's ``mujoco/*``
+datasets have flat (Box) observations, read as they are.
 """
 
 from __future__ import annotations
@@ -46,8 +56,34 @@ def resolve_minari(name_or_path: str | os.PathLike[str]) -> Path | None:
     return None
 
 
+# Gymnasium-Robotics' AntMaze dict observation: features of each entry (module docstring).
+ANTMAZE_KEYS = {"observation": 27, "achieved_goal": 2, "desired_goal": 2}
+
+
+def _antmaze_d4rl_layout(observations: dict[str, Any]) -> np.ndarray | None:
+    """``[achieved_goal, observation]`` (D4RL AntMaze's 29) for an AntMaze dict, else None."""
+    if set(observations) != set(ANTMAZE_KEYS):
+        return None
+    parts = {key: np.asarray(observations[key]) for key in ("achieved_goal", "observation")}
+    if any(
+        part.ndim != 2 or part.shape[1] != ANTMAZE_KEYS[key] or part.dtype.kind not in "biuf"
+        for key, part in parts.items()
+    ):
+        return None
+    xy, rest = parts["achieved_goal"], parts["observation"]
+    if xy.shape[0] != rest.shape[0]:
+        raise DataError(
+            "observations",
+            f"'achieved_goal' has {xy.shape[0]} entries, 'observation' {rest.shape[0]}",
+        )
+    return np.concatenate([xy, rest], axis=1)
+
+
 def _flat_observations(observations: object, source: str) -> np.ndarray:
     if isinstance(observations, dict):
+        antmaze = _antmaze_d4rl_layout(observations)
+        if antmaze is not None:
+            return antmaze
         if "observation" in observations:
             return _flat_observations(observations["observation"], source)
         parts = [_flat_observations(observations[k], source) for k in sorted(observations)]
@@ -114,8 +150,18 @@ def read_minari(name_or_path: str | os.PathLike[str]) -> Trajectories:
     }
     info_parts: dict[str, list[np.ndarray]] = {}
     for episode in episodes:
-        obs = _flat_observations(episode.observations, str(folder))
+        try:
+            obs = _flat_observations(episode.observations, str(folder))
+        except DataError as error:
+            raise error.with_source(str(folder)) from None
         steps = len(episode.rewards)
+        if parts["obs"] and obs.shape[1:] != parts["obs"][0].shape[1:]:
+            raise DataError(
+                "observations",
+                f"episode {episode.id} has observations of shape {obs.shape[1:]}, the first "
+                f"episode {parts['obs'][0].shape[1:]}",
+                str(folder),
+            )
         if obs.shape[0] != steps + 1:
             raise DataError(
                 "observations",

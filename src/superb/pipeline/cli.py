@@ -378,13 +378,46 @@ def _dataset_summary(data: Trajectories) -> list[list[object]]:
             "rewarded steps (reward above its minimum)",
             f"{int(rewarded.sum())} ({100 * rewarded.mean():.2f}%)",
         ],
-        ["boundaries added (obs/next_obs jumps)", data.metadata.get("boundaries_added", 0)],
+        ["boundaries added (unflagged resets)", data.metadata.get("boundaries_added", 0)],
     ]
+    repair = data.metadata.get("boundary_repair")
+    if repair is not None:
+        rows.append(["reset detection", _reset_rule(str(repair))])
     for key in ("format", "source", "dataset", "seed", "task_goal_xy", "goal_tolerance"):
         if key in data.metadata:
             rows.append([key, data.metadata[key]])
     if data.extras:
         rows.append(["extras", ", ".join(sorted(data.extras))])
+    rows += _file_metadata_rows(data.metadata.get("file_metadata"))
+    return rows
+
+
+MAX_METADATA_ROWS = 40
+
+
+def _reset_rule(rule: str) -> str:
+    """How a reader found the resets that no flag marks (``metadata['boundary_repair']``)."""
+    from superb.data.d4rl_hdf5 import ANTMAZE_RESET_DISTANCE
+
+    return {
+        "next_observations": "next_observations differs from the next step's observations",
+        "antmaze_xy": f"AntMaze: the ant's xy jumps more than {ANTMAZE_RESET_DISTANCE:g} in a step",
+        "none": "none (terminals and timeouts only)",
+    }.get(rule, rule)
+
+
+def _file_metadata_rows(file_metadata: object) -> list[list[object]]:
+    """One row per entry of a file's metadata (D4RL's ``metadata/`` group): scalars as they
+    are, arrays as dtype and shape."""
+    if not isinstance(file_metadata, dict):
+        return []
+    rows: list[list[object]] = []
+    for key, value in list(file_metadata.items())[:MAX_METADATA_ROWS]:
+        if isinstance(value, dict) and "shape" in value:
+            value = f"{value.get('dtype', '?')} array {tuple(value['shape'])}"
+        rows.append([str(key), value])
+    if len(file_metadata) > MAX_METADATA_ROWS:
+        rows.append(["file metadata", f"{len(file_metadata) - MAX_METADATA_ROWS} more entries"])
     return rows
 
 
