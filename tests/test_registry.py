@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from superb.envs import datasets, make, registry, scoring
-from superb.errors import SuperbError
+from superb.errors import DataError, SuperbError
 
 
 @pytest.fixture(autouse=True)
@@ -46,9 +46,26 @@ def test_cache_is_reused(data_home: Path) -> None:
     assert single.metadata["task_goal_xy"] == [20.0, 20.0]
 
 
-def test_missing_user_file_is_a_clear_error() -> None:
-    with pytest.raises(Exception, match=r"d4rl/antmaze-umaze-v2.hdf5: field 'file': not found"):
+def test_missing_user_file_is_a_clear_error(
+    tmp_path: Path, data_home: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("D4RL_DATASET_DIR", raising=False)
+    with pytest.raises(DataError) as info:
         datasets.load("antmaze-umaze-v2")
+    ours = data_home / "d4rl" / "antmaze-umaze-v2.hdf5"
+    theirs = (
+        tmp_path
+        / "home"
+        / ".d4rl"
+        / "datasets"
+        / "Ant_maze_u-maze_noisy_multistart_False_multigoal_False_sparse_fixed.hdf5"
+    )
+    assert str(info.value).startswith(f"antmaze-umaze-v2: field 'file': not found at {ours} ")
+    assert f" nor at {theirs} " in str(info.value)
+    # the OGBench names: one place, said the same way
+    with pytest.raises(DataError, match=r"not found at .*/\.ogbench/data/pointmaze-medium-stitch"):
+        datasets.load("pointmaze-medium-stitch-v0")
 
 
 def test_pointmaze_env_success_matches_labels() -> None:

@@ -19,6 +19,8 @@ from superb.errors import DataError, SuperbError
 
 __all__ = ["generate", "is_available", "load"]
 
+ORIGIN_NAMES = {"d4rl": "D4RL", "ogbench": "OGBench"}
+
 
 def _write_raw(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Save a generator's raw arrays atomically, in OGBench npz or D4RL HDF5 layout."""
@@ -43,7 +45,35 @@ def is_available(spec: DatasetSpec, size: int | None = None, seed: int = 0) -> b
         from superb.data.minari_io import resolve_minari
 
         return resolve_minari(spec.name) is not None
-    return spec.path is not None and spec.path.exists()
+    return _find_file(spec) is not None
+
+
+def _find_file(spec: DatasetSpec) -> Path | None:
+    """The first of the places a user's file is looked for that holds it."""
+    places = spec.search_paths or ((spec.path,) if spec.path is not None else ())
+    return next((path for path in places if path.exists()), None)
+
+
+def _not_found(spec: DatasetSpec) -> DataError:
+    """Every place looked in, and where the file should go, on one line."""
+    places = spec.search_paths or ((spec.path,) if spec.path is not None else ())
+    notes = {}
+    if spec.origin == "d4rl":
+        notes = {
+            0: "$SUPERB_DATA/d4rl/NAME.hdf5",
+            1: "D4RL's own download folder, $D4RL_DATASET_DIR or ~/.d4rl/datasets",
+        }
+    looked = " nor at ".join(
+        f"{path} ({notes[i]})" if i in notes else str(path) for i, path in enumerate(places)
+    )
+    served = f" (D4RL serves it at {spec.source_url})" if spec.source_url else ""
+    where = "either path" if len(places) > 1 else "that path"
+    origin = ORIGIN_NAMES.get(spec.origin, spec.origin)
+    return DataError(
+        "file",
+        f"not found at {looked}; nothing is downloaded: put the {origin} file{served} at {where}",
+        spec.name,
+    )
 
 
 def generate(
@@ -90,12 +120,20 @@ def load(
     _refuse_generation_options(spec.name, size, seed)
     if spec.origin == "minari":
         return read_dataset(spec.name, "minari"), spec
-    assert spec.path is not None
-    if not spec.path.exists():
+    path = _find_file(spec)
+    if path is None:
+        raise _not_found(spec)
+    data = read_dataset(path)
+    env = spec.env
+    dim = env.observation_dim if env is not None else None
+    if env is not None and dim is not None and data.observations.shape[1:] != (dim,):
         raise DataError(
-            "file", f"not found: put the {spec.origin} file for '{spec.name}' there", str(spec.path)
+            "observations",
+            f"have shape {data.observations.shape[1:]}, but '{spec.name}' is evaluated in "
+            f"{env.env_id}, whose observations have {dim} features (D4RL's v2 layout)",
+            str(path),
         )
-    return read_dataset(spec.path), spec
+    return data, spec
 
 
 def _refuse_generation_options(name: str, size: int | None, seed: int) -> None:

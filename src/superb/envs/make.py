@@ -1,4 +1,5 @@
-"""Evaluation environments of the registry's datasets (Gymnasium, OGBench, Gymnasium-Robotics)."""
+"""Evaluation environments of the registry's datasets (Gymnasium, OGBench, Gymnasium-Robotics;
+D4RL's Gym datasets in Gymnasium MuJoCo, :mod:`superb.envs.gym_d4rl`)."""
 
 from __future__ import annotations
 
@@ -30,6 +31,8 @@ def _import_env_package(needs: str) -> None:
     try:
         if needs == "ogbench":
             import ogbench  # noqa: F401
+        elif needs == "mujoco":
+            import mujoco  # noqa: F401
         elif needs == "gymnasium_robotics":
             import gymnasium as gym
             import gymnasium_robotics
@@ -96,6 +99,16 @@ def make_env(spec: DatasetSpec, seed: int | None = None, **overrides: Any) -> An
     _import_env_package(spec.env.needs)
     if spec.env.builder == "maze2d":
         env = _maze2d_eval_env(spec)
+    elif spec.env.builder == "d4rl_antmaze":
+        from superb.envs.d4rl_antmaze import make_d4rl_antmaze_env
+
+        maze = spec.env.kwargs["maze"]
+        env = make_d4rl_antmaze_env(maze, seed=seed, max_episode_steps=spec.env.max_episode_steps)
+    elif spec.env.builder == "d4rl_gym":
+        from superb.envs.gym_d4rl import make_d4rl_gym_env
+
+        kwargs = {**spec.env.kwargs, **overrides}
+        env = make_d4rl_gym_env(spec.env.env_id, spec.env.max_episode_steps, **kwargs)
     else:
         kwargs = {**spec.env.kwargs, **overrides}
         env = gym.make(spec.env.env_id, max_episode_steps=spec.env.max_episode_steps, **kwargs)

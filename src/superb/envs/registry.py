@@ -14,9 +14,13 @@ with named groups, and the fields that follow from them. Names this project gene
   D4RL's reference scores.
 
 Names read from the user's disk (never downloaded): D4RL names (``antmaze-umaze-v2``,
-``hopper-medium-v2``, ...) from ``$SUPERB_DATA/d4rl/NAME.hdf5``; OGBench's released files
-(``pointmaze-medium-stitch-v0``, ...) from ``~/.ogbench/data/NAME.npz`` (``-val`` too); Minari
-ids (``D4RL/pointmaze/umaze-v2``) under ``$MINARI_DATASETS_PATH``; and any file path.
+``hopper-medium-v2``, ...) from ``$SUPERB_DATA/d4rl/NAME.hdf5``, else from D4RL's own download
+folder under D4RL's file name (``$D4RL_DATASET_DIR``, default ``~/.d4rl/datasets``:
+``hopper_medium-v2.hdf5``, ``Ant_maze_u-maze_noisy_multistart_False_multigoal_False_sparse_``
+``fixed.hdf5``, ...); the D4RL Gym names are evaluated in Gymnasium MuJoCo
+(:mod:`superb.envs.gym_d4rl`). OGBench's released files (``pointmaze-medium-stitch-v0``, ...)
+from ``~/.ogbench/data/NAME.npz`` (``-val`` too); Minari ids (``D4RL/pointmaze/umaze-v2``)
+under ``$MINARI_DATASETS_PATH``; and any file path.
 
 Loading (and generating) a dataset by name is :mod:`superb.envs.datasets`, environment
 construction :mod:`superb.envs.make`, scores :mod:`superb.envs.scoring`.
@@ -57,7 +61,8 @@ class EnvSpec:
     kwargs: dict[str, Any] = field(default_factory=dict)
     success_key: str | None = None  # info key that reports success (mazes)
     needs: str = "gymnasium"  # the package that registers env_id
-    builder: str = "gymnasium"  # how superb.envs.make builds it: gymnasium | maze2d
+    builder: str = "gymnasium"  # how superb.envs.make builds it: gymnasium | maze2d | d4rl_gym
+    observation_dim: int | None = None  # when known: what a dataset's observations must have
 
 
 @dataclass(frozen=True)
@@ -75,7 +80,9 @@ class DatasetSpec:
     generator_kwargs: dict[str, Any] = field(default_factory=dict)
     base_name: str | None = None  # the generated dataset a single-task variant relabels
     task: int | None = None
-    path: Path | None = None  # where a user's file is expected
+    path: Path | None = None  # where a user's file is expected (the first of search_paths)
+    search_paths: tuple[Path, ...] = ()  # every place a user's file is looked for, in order
+    source_url: str | None = None  # where the file's publisher serves it (never fetched here)
     # The IQL column's rewards: "same" as the labels', or "locomotion" (IQL's Gym scaling,
     # rewards x 1000 / (max - min trajectory return); superb.core.returns.scale_by_return_range).
     iql_rewards: str = "same"
@@ -171,21 +178,111 @@ def _locomotion(g: dict[str, str], name: str) -> dict[str, Any]:
     }
 
 
-def _d4rl(g: dict[str, str], name: str) -> dict[str, Any]:
-    family = g["family"] if g["family"] != "maze2d" else f"maze2d-{g['maze2d']}"
+# D4RL's own file for each name: ``d4rl/offline_env.py`` keeps downloads in ``DATASET_PATH``
+# = ``os.environ.get('D4RL_DATASET_DIR', os.path.expanduser('~/.d4rl/datasets'))`` under the
+# last part of the env's ``dataset_url`` (``filepath_from_url``). The URLs: ``d4rl/infos.py``
+# (Gym v2: ``gym_mujoco_v2/%s.hdf5`` % ``env + '_' + dset.replace('-', '_') + '-v2'``) and the
+# ``dataset_url`` of each id registered in ``d4rl/locomotion/__init__.py`` (AntMaze) and
+# ``d4rl/pointmaze/__init__.py`` (maze2d).
+D4RL_URL = "http://rail.eecs.berkeley.edu/datasets/offline_rl"
+D4RL_DOWNLOADS = "~/.d4rl/datasets"
+# AntMaze: the file's maze word and suffix per version, (multistart, multigoal) per task kind.
+ANTMAZE_FILES = {
+    "v0": ("ant_maze_new", {"umaze": "u-maze", "medium": "big-maze", "large": "hardest-maze"}, ""),
+    "v1": ("ant_maze_v1", {"umaze": "umaze", "medium": "medium", "large": "large"}, ""),
+    "v2": (
+        "ant_maze_v2",
+        {"umaze": "u-maze", "medium": "big-maze", "large": "hardest-maze"},
+        "_fixed",
+    ),
+}
+# d4rl/locomotion/__init__.py: max_episode_steps of the antmaze-*-v2 ids
+ANTMAZE_EPISODE_STEPS = {"umaze": 700, "medium": 1000, "large": 1000}
+ANTMAZE_STARTS_GOALS = {"": (False, False), "diverse": (True, True), "play": (True, False)}
+# The D4RL Gym names' evaluation envs (superb.envs.gym_d4rl): D4RL v2's envs are gym's v2
+# classes (mujoco-py, gym/envs/mujoco/{hopper,walker2d,half_cheetah}.py), which Gymnasium's
+# v4 envs reproduce on the ``mujoco`` bindings; HalfCheetah-v5 equals HalfCheetah-v4, while
+# Hopper-v5 and Walker2d-v5 drop the healthy reward of the step that ends the episode, and
+# Walker2d-v5 gives the right foot friction 1.9 (0.9 in v2 to v4).
+D4RL_GYM_ENV = {"hopper": "Hopper-v4", "halfcheetah": "HalfCheetah-v5", "walker2d": "Walker2d-v4"}
+D4RL_GYM_OBSERVATION_DIM = {"hopper": 11, "halfcheetah": 17, "walker2d": 17}
+
+
+def d4rl_downloads() -> Path:
+    """D4RL's own download folder (``d4rl/offline_env.py``'s ``DATASET_PATH``)."""
+    return Path(os.environ.get("D4RL_DATASET_DIR") or D4RL_DOWNLOADS).expanduser()
+
+
+def _d4rl_paths(name: str, folder: str, file: str) -> dict[str, Any]:
+    here = cache_dir() / "d4rl" / f"{name}.hdf5"
+    theirs = d4rl_downloads() / file
+    paths = (here,) if theirs == here else (here, theirs)
+    return {"path": here, "search_paths": paths, "source_url": f"{D4RL_URL}/{folder}/{file}"}
+
+
+def _d4rl_labels(family: str) -> dict[str, Any]:
+    """The paper's label defaults: AntMaze r - 1 with gamma 0.997, the rest as they are."""
     antmaze = family == "antmaze"
-    locomotion = family in ("hopper", "halfcheetah", "walker2d")
     return {
         "reward_transform": "antmaze" if antmaze else "identity",
         "gamma": 0.997 if antmaze else 1.0,
         "ref_scores": D4RL_REF[family],
-        "path": cache_dir() / "d4rl" / f"{name}.hdf5",
-        "iql_rewards": "locomotion" if locomotion else "same",
     }
 
 
+def _d4rl_antmaze(g: dict[str, str], name: str) -> dict[str, Any]:
+    folder, mazes, suffix = ANTMAZE_FILES[g["version"]]
+    maze, _, kind = g["task"].partition("-")
+    starts, goals = ANTMAZE_STARTS_GOALS[kind]
+    file = f"Ant_maze_{mazes[maze]}_noisy_multistart_{starts}_multigoal_{goals}_sparse{suffix}.hdf5"
+    fields = _d4rl_labels("antmaze") | _d4rl_paths(name, folder, file)
+    if g["version"] == "v2":  # D4RL's v2 evaluation protocol (superb.envs.d4rl_antmaze)
+        spec = EnvSpec(
+            f"d4rl-antmaze-{maze}",
+            ANTMAZE_EPISODE_STEPS[maze],
+            kwargs={"maze": maze},
+            success_key="success",
+            needs="ogbench",
+            builder="d4rl_antmaze",
+            observation_dim=29,
+        )
+        fields |= {
+            "env": spec,
+            "description": "D4RL dataset read from disk, evaluated by D4RL's AntMaze v2 "
+            "protocol on OGBench's ant maze (D4RL's physics and layout)",
+        }
+    return fields
+
+
+def _d4rl_maze2d(g: dict[str, str], name: str) -> dict[str, Any]:
+    file = f"maze2d-{g['maze']}-{'dense' if g['dense'] else 'sparse'}-v1.hdf5"
+    return _d4rl_labels(f"maze2d-{g['maze']}") | _d4rl_paths(name, "maze2d", file)
+
+
+def _d4rl_gym(g: dict[str, str], name: str) -> dict[str, Any]:
+    env, task = g["env"], g["task"]
+    file = f"{env}_{task.replace('-', '_')}-v2.hdf5"
+    spec = EnvSpec(
+        D4RL_GYM_ENV[env],
+        1000,  # d4rl/gym_mujoco/__init__.py: max_episode_steps=1000
+        needs="mujoco",
+        builder="d4rl_gym",
+        observation_dim=D4RL_GYM_OBSERVATION_DIM[env],
+    )
+    return (
+        _d4rl_labels(env)
+        | _d4rl_paths(name, "gym_mujoco_v2", file)
+        | {
+            "description": f"D4RL dataset read from disk, evaluated in {spec.env_id} "
+            "(D4RL v2's observations and rewards)",
+            "env": spec,
+        }
+    )
+
+
 def _ogbench(g: dict[str, str], name: str) -> dict[str, Any]:
-    return {"path": Path("~/.ogbench/data").expanduser() / f"{name}.npz"}
+    path = Path("~/.ogbench/data").expanduser() / f"{name}.npz"
+    return {"path": path, "search_paths": (path,)}
 
 
 @dataclass(frozen=True)
@@ -223,18 +320,21 @@ FAMILIES: tuple[Family, ...] = (
         _locomotion,
     ),
     Family(
-        r"^(?P<family>antmaze)-(umaze|umaze-diverse|medium-play|medium-diverse|large-play"
-        r"|large-diverse)-v[0-2]$"
-        r"|^(?P<family2>maze2d)-(?P<maze2d>umaze|medium|large)(-dense)?-v1$"
-        r"|^(?P<family3>hopper|halfcheetah|walker2d)-(random|medium|medium-replay"
-        r"|medium-expert|expert)-v2$",
-        {
-            "origin": "d4rl",
-            "description": "D4RL dataset read from disk",
-            "env": None,
-            "score": "d4rl",
-        },
-        lambda g, name: _d4rl({**g, "family": g["family"] or g["family2"] or g["family3"]}, name),
+        r"^antmaze-(?P<task>umaze|umaze-diverse|medium-play|medium-diverse|large-play"
+        r"|large-diverse)-(?P<version>v[0-2])$",
+        {"origin": "d4rl", "description": "D4RL dataset read from disk", "score": "d4rl"},
+        _d4rl_antmaze,
+    ),
+    Family(
+        r"^maze2d-(?P<maze>umaze|medium|large)(?P<dense>-dense)?-v1$",
+        {"origin": "d4rl", "description": "D4RL dataset read from disk", "score": "d4rl"},
+        _d4rl_maze2d,
+    ),
+    Family(
+        r"^(?P<env>hopper|halfcheetah|walker2d)-"
+        r"(?P<task>random|medium|medium-replay|medium-expert|expert)-v2$",
+        {"origin": "d4rl", "score": "d4rl", "iql_rewards": "locomotion"},
+        _d4rl_gym,
     ),
     Family(
         r"^(point|ant|humanoid)maze-[a-z]+-[a-z]+(-singletask(-task[1-5])?)?-v0(-val)?$",

@@ -304,7 +304,8 @@ def data_list() -> None:
     typer.echo(markdown_table(["name", "what", "cached (size, seed)"], rows))
     typer.echo(
         f"\nCache: {registry.cache_dir()} (set SUPERB_DATA to move it). Also readable: D4RL "
-        "files as $SUPERB_DATA/d4rl/NAME.hdf5, OGBench files in ~/.ogbench/data, Minari ids "
+        "files as $SUPERB_DATA/d4rl/NAME.hdf5 or in D4RL's own folder ($D4RL_DATASET_DIR, "
+        "default ~/.d4rl/datasets), OGBench files in ~/.ogbench/data, Minari ids "
         "under $MINARI_DATASETS_PATH, and any .hdf5/.npz path or Minari folder."
     )
 
@@ -660,12 +661,20 @@ def run(
 def report(
     run_dirs: Annotated[list[Path], typer.Argument(help="Run directories.")],
     out: Annotated[Path | None, typer.Option(help="Folder for the plots.")] = None,
+    paper: Annotated[
+        bool, typer.Option("--paper", help="Print the paper's Table-1 rows beside ours.")
+    ] = False,
 ) -> None:
     """A Table-1 style Markdown table over runs, and the plots as PNG."""
+    from superb.pipeline.paper_table1 import paper_table
     from superb.pipeline.report import diagnostics_table, load_results, plot_all, results_table
 
     results = [load_results(d) for d in run_dirs]
     typer.echo(results_table(results))
+    if paper:
+        names = [r["dataset"] for r in results]
+        typer.echo("")
+        typer.echo(paper_table(names) or "The paper's Table 1 reports none of these tasks.")
     for result in results:
         if diagnostics := diagnostics_table(result):
             typer.echo("")
