@@ -504,3 +504,40 @@ def test_the_papers_table1_has_its_18_tasks() -> None:
     assert PAPER_TABLE1["hopper-random-v2"]["IQL"] is None  # the paper prints "-"
     assert PAPER_TABLE1["antmaze-medium-diverse-v2"]["SB(2)"] == 80.8
     assert PAPER_TABLE1["walker2d-random-v2"]["RvS-R"] == -0.2
+
+
+def test_gym_v2_runs_end_to_end_with_d4rl_scores(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`superb run --dataset hopper-medium-replay-v2 --preset paper-gym` on the D4RL-layout
+    fixture, found in D4RL's own folder under D4RL's file name, scored against D4RL's
+    references: score = 100 (return + 20.272305) / (3234.3 + 20.272305)."""
+    import json
+    import shutil
+
+    from superb.pipeline.cli import main
+
+    folder = tmp_path / "home" / ".d4rl" / "datasets"
+    folder.mkdir(parents=True)
+    shutil.copy(HOPPER_FIXTURE, folder / "hopper_medium_replay-v2.hdf5")
+    monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("D4RL_DATASET_DIR", raising=False)
+    runs = tmp_path / "runs"
+    args = ["run", "--dataset", "hopper-medium-replay-v2", "--preset", "paper-gym",
+            "--methods", "bc,rvs,superb", "--iterations", "1", "--episodes", "2",
+            "--runs-dir", str(runs), "--quiet"]  # fmt: skip
+    for override in ("qrn.members=2", "qrn.hidden=[16]", "qrn.epochs=1", "qrn.batch_size=64",
+                     "policy.hidden=[16]", "policy.epochs=1", "policy.batch_size=64"):  # fmt: skip
+        args += ["--set", override]
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    assert info.value.code in (0, None), capsys.readouterr().err
+    (run_dir,) = runs.iterdir()
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["evaluated"] and results["gamma"] == 1.0 and results["score"] == "d4rl"
+    for column in ("bc", "rvs", "sb1"):
+        last = results["records"][column][0]["last"]
+        expected = 100.0 * (last["return"] + 20.272305) / (3234.3 + 20.272305)
+        assert last["score"] == pytest.approx(expected)
+        assert 1 <= last["length"] <= 1000 and last["final_distance"] is None
