@@ -7,6 +7,22 @@ import pytest
 
 from superb.data import Trajectories
 
+# CI-size settings for `superb run` / `superb augment` in tests: `--set` arguments
+TINY_SETTINGS = (
+    "qrn.members=2",
+    "qrn.hidden=[16]",
+    "qrn.epochs=1",
+    "qrn.batch_size=256",
+    "policy.hidden=[16]",
+    "policy.epochs=2",
+    "policy.batch_size=256",
+)
+
+
+def tiny_overrides(*settings: str) -> list[str]:
+    """``--set S`` for each of :data:`TINY_SETTINGS` and then ``settings`` (later wins)."""
+    return [arg for setting in (*TINY_SETTINGS, *settings) for arg in ("--set", setting)]
+
 
 def random_dataset(
     rng: np.random.Generator,

@@ -19,6 +19,7 @@ import pytest
 from superb.envs import datasets, make, registry
 from superb.errors import DataError
 from superb.pipeline.cli import main
+from tests.conftest import tiny_overrides
 
 FIXTURES = Path(__file__).parent / "data" / "d4rl"
 HOPPER_FIXTURE = FIXTURES / "hopper-medium-v2.hdf5"
@@ -455,7 +456,6 @@ def test_antmaze_v2_runs_end_to_end_with_d4rl_evaluation(
 ) -> None:
     """`superb run --dataset antmaze-umaze-v2 --preset paper-antmaze` on the D4RL-layout
     fixture (CI-size overrides): labels, policies and evaluation in D4RL's AntMaze protocol."""
-    import json
     import shutil
 
     from superb.pipeline.cli import main
@@ -466,19 +466,9 @@ def test_antmaze_v2_runs_end_to_end_with_d4rl_evaluation(
     shutil.copy(fixture, data / "d4rl" / "antmaze-umaze-v2.hdf5")
     monkeypatch.setenv("SUPERB_DATA", str(data))
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    tiny = ["qrn.members=2", "qrn.hidden=[16]", "qrn.epochs=1", "qrn.batch_size=64",
-            "policy.hidden=[16]", "policy.epochs=1", "policy.batch_size=64"]  # fmt: skip
     runs = tmp_path / "runs"
-    args = ["run", "--dataset", "antmaze-umaze-v2", "--preset", "paper-antmaze",
-            "--methods", "rvs,superb", "--iterations", "1", "--episodes", "2",
-            "--runs-dir", str(runs), "--quiet"]  # fmt: skip
-    for override in tiny:
-        args += ["--set", override]
-    with pytest.raises(SystemExit) as info:
-        main(args)
-    assert info.value.code in (0, None), capsys.readouterr().err
+    results = _run_table1("antmaze-umaze-v2", "paper-antmaze", "rvs,superb", runs, capsys)
     (run_dir,) = runs.iterdir()
-    results = json.loads((run_dir / "results.json").read_text())
     assert results["evaluated"] and results["columns"] == ["rvs", "sb1"]
     assert results["gamma"] == 0.997  # the paper's AntMaze discount, r - 1 rewards
     with pytest.raises(SystemExit):
@@ -512,10 +502,7 @@ def test_gym_v2_runs_end_to_end_with_d4rl_scores(
     """`superb run --dataset hopper-medium-replay-v2 --preset paper-gym` on the D4RL-layout
     fixture, found in D4RL's own folder under D4RL's file name, scored against D4RL's
     references: score = 100 (return + 20.272305) / (3234.3 + 20.272305)."""
-    import json
     import shutil
-
-    from superb.pipeline.cli import main
 
     folder = tmp_path / "home" / ".d4rl" / "datasets"
     folder.mkdir(parents=True)
@@ -523,21 +510,28 @@ def test_gym_v2_runs_end_to_end_with_d4rl_scores(
     monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     monkeypatch.delenv("D4RL_DATASET_DIR", raising=False)
-    runs = tmp_path / "runs"
-    args = ["run", "--dataset", "hopper-medium-replay-v2", "--preset", "paper-gym",
-            "--methods", "bc,rvs,superb", "--iterations", "1", "--episodes", "2",
-            "--runs-dir", str(runs), "--quiet"]  # fmt: skip
-    for override in ("qrn.members=2", "qrn.hidden=[16]", "qrn.epochs=1", "qrn.batch_size=64",
-                     "policy.hidden=[16]", "policy.epochs=1", "policy.batch_size=64"):  # fmt: skip
-        args += ["--set", override]
-    with pytest.raises(SystemExit) as info:
-        main(args)
-    assert info.value.code in (0, None), capsys.readouterr().err
-    (run_dir,) = runs.iterdir()
-    results = json.loads((run_dir / "results.json").read_text())
+    results = _run_table1(
+        "hopper-medium-replay-v2", "paper-gym", "bc,rvs,superb", tmp_path / "runs", capsys
+    )
     assert results["evaluated"] and results["gamma"] == 1.0 and results["score"] == "d4rl"
     for column in ("bc", "rvs", "sb1"):
         last = results["records"][column][0]["last"]
         expected = 100.0 * (last["return"] + 20.272305) / (3234.3 + 20.272305)
         assert last["score"] == pytest.approx(expected)
         assert 1 <= last["length"] <= 1000 and last["final_distance"] is None
+
+
+def _run_table1(
+    dataset: str, preset: str, methods: str, runs: Path, capsys: pytest.CaptureFixture[str]
+) -> dict:
+    """``superb run`` of a Table-1 name at CI size, 2 episodes; its results.json."""
+    import json
+
+    args = ["run", "--dataset", dataset, "--preset", preset, "--methods", methods,
+            "--iterations", "1", "--episodes", "2", "--runs-dir", str(runs), "--quiet"]  # fmt: skip
+    args += tiny_overrides("qrn.batch_size=64", "policy.batch_size=64", "policy.epochs=1")
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    assert info.value.code in (0, None), capsys.readouterr().err
+    (run_dir,) = runs.iterdir()
+    return json.loads((run_dir / "results.json").read_text())

@@ -20,22 +20,14 @@ import pytest
 from superb.data.io import read_dataset
 from superb.errors import DataError
 from superb.pipeline.cli import main
+from tests.conftest import tiny_overrides
 
 FIXTURES = Path(__file__).parent / "data" / "d4rl"
 EXPECTED = json.loads((FIXTURES / "EXPECTED.json").read_text())
 HOPPER = FIXTURES / "hopper-medium-v2.hdf5"
 ANTMAZE = FIXTURES / "antmaze-umaze-v2.hdf5"
 BOTH = [HOPPER.name, ANTMAZE.name]
-TINY = [
-    "--set",
-    "qrn.members=2",
-    "--set",
-    "qrn.hidden=[16]",
-    "--set",
-    "qrn.epochs=1",
-    "--set",
-    "qrn.batch_size=256",
-]
+TINY = tiny_overrides()
 COMPARED = ("observations", "actions", "rewards", "terminals", "timeouts", "episode_starts")
 
 

@@ -15,23 +15,9 @@ import pytest
 
 from superb.data import Trajectories
 from superb.pipeline.cli import main
+from tests.conftest import tiny_overrides
 
-TINY = [
-    "--set",
-    "qrn.members=2",
-    "--set",
-    "qrn.hidden=[16]",
-    "--set",
-    "qrn.epochs=1",
-    "--set",
-    "qrn.batch_size=256",
-    "--set",
-    "policy.hidden=[16]",
-    "--set",
-    "policy.epochs=2",
-    "--set",
-    "policy.batch_size=256",
-]
+TINY = tiny_overrides()
 DATASET = "pointmaze-medium-stitch-singletask"
 
 
