@@ -155,3 +155,17 @@ def test_iql_column_scales_locomotion_rewards() -> None:
         for lo, hi in zip(data.episode_starts[:-1], data.episode_starts[1:], strict=True)
     ]
     np.testing.assert_allclose(iql_rewards(ctx), rewards * 1000.0 / (max(returns) - min(returns)))
+
+
+def test_dense_maze2d_has_its_own_reference_scores() -> None:
+    """D4RL's dense maze2d-v1 references (d4rl/pointmaze/__init__.py), not the sparse ones."""
+    expected = {
+        "umaze": (68.537689, 193.66285642381482),
+        "medium": (44.264742, 297.4552547777125),
+        "large": (30.569041, 303.4857382709002),
+    }
+    for maze, refs in expected.items():
+        assert registry.resolve(f"maze2d-{maze}-dense").ref_scores == refs
+        assert registry.resolve(f"maze2d-{maze}-dense-v1").ref_scores == refs
+    assert registry.resolve("maze2d-umaze").ref_scores == (23.85, 161.86)
+    assert registry.resolve("maze2d-umaze-v1").ref_scores == (23.85, 161.86)

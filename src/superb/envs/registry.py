@@ -162,7 +162,7 @@ def _maze2d(g: dict[str, str], name: str) -> dict[str, Any]:
             needs="gymnasium_robotics",
             builder="maze2d",
         ),
-        "ref_scores": D4RL_REF[f"maze2d-{maze}"],
+        "ref_scores": D4RL_REF[f"maze2d-{maze}" + ("-dense" if dense else "")],
         "default_size": MAZE2D_SIZE[maze],
         "generator_kwargs": {"maze": maze, "reward": "dense" if dense else "sparse"},
     }
@@ -256,7 +256,8 @@ def _d4rl_antmaze(g: dict[str, str], name: str) -> dict[str, Any]:
 
 def _d4rl_maze2d(g: dict[str, str], name: str) -> dict[str, Any]:
     file = f"maze2d-{g['maze']}-{'dense' if g['dense'] else 'sparse'}-v1.hdf5"
-    return _d4rl_labels(f"maze2d-{g['maze']}") | _d4rl_paths(name, "maze2d", file)
+    family = f"maze2d-{g['maze']}" + ("-dense" if g["dense"] else "")
+    return _d4rl_labels(family) | _d4rl_paths(name, "maze2d", file)
 
 
 def _d4rl_gym(g: dict[str, str], name: str) -> dict[str, Any]:
