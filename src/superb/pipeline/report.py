@@ -9,32 +9,21 @@ all-or-nothing.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from superb.common.atomic import atomic_path
+from superb.common.jsonio import read_json
 from superb.common.tables import markdown_table
-from superb.errors import SuperbError
 from superb.pipeline.columns import Column
 
 __all__ = ["load_results", "plot_all", "results_table"]
 
 
 def load_results(run_dir: str | Path) -> dict[str, Any]:
-    path = Path(run_dir) / "results.json"
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (FileNotFoundError, NotADirectoryError):
-        raise SuperbError(f"{path}: no such file (is {run_dir} a finished run?)") from None
-    except OSError as error:
-        raise SuperbError(f"{path}: cannot read: {error.strerror}") from None
-    except UnicodeDecodeError:
-        raise SuperbError(f"{path}: not UTF-8 text") from None
-    except json.JSONDecodeError as error:
-        raise SuperbError(f"{path}: not valid JSON ({error.msg})") from None
+    return read_json(Path(run_dir) / "results.json", f"is {run_dir} a finished run?")
 
 
 def _column_name(column: str) -> str:

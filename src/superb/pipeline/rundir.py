@@ -9,6 +9,7 @@ from datetime import datetime
 from pathlib import Path
 
 from superb.common.atomic import write_text
+from superb.common.jsonio import read_json
 from superb.errors import SuperbError
 from superb.pipeline.config import SuperbConfig, config_from_dict, config_to_dict
 from superb.pipeline.plan import RunPlan
@@ -56,16 +57,7 @@ def load_run_config(run_dir: Path) -> tuple[RunPlan, SuperbConfig]:
     path = run_dir / "config.json"
     if not run_dir.is_dir():
         raise SuperbError(f"{run_dir}: not a run directory (--resume takes a run's folder)")
-    try:
-        payload = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SuperbError(f"{path}: no such file: not a run directory") from None
-    except OSError as error:
-        raise SuperbError(f"{path}: cannot read: {error.strerror}") from None
-    except UnicodeDecodeError:
-        raise SuperbError(f"{path}: not UTF-8 text") from None
-    except json.JSONDecodeError as error:
-        raise SuperbError(f"{path}: not a valid run config ({error})") from None
+    payload = read_json(path, "not a run directory")
     try:
         if not isinstance(payload, dict):
             raise TypeError("the top level is not an object")
