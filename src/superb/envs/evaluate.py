@@ -38,10 +38,9 @@ class Targets(Protocol):
     ) -> np.ndarray | None: ...
 
 
-NO_TARGETS: Targets  # set below: the rule of policies that read no target (BC)
-
-
 class _NoTargets:
+    """The target rule of policies that read no target (BC, %BC, IQL)."""
+
     def initial(self, observations: np.ndarray) -> None:
         return None
 
@@ -49,7 +48,7 @@ class _NoTargets:
         return None
 
 
-NO_TARGETS = _NoTargets()
+NO_TARGETS: Targets = _NoTargets()
 
 
 @dataclass(frozen=True)

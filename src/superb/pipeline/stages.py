@@ -162,8 +162,7 @@ def superb_stage(ctx: Context, seed: int, iterations: int, variant: str = "") ->
         save_qrn(folder / f"{prefix}{n}.msgpack", model, {"iteration": n, "seed": seed})
 
     def log_fit(n: int, epoch: int, info: dict[str, float]) -> None:
-        name = f"{prefix}{n}"
-        _train_logger(ctx, seed, name)(epoch, info)
+        _train_logger(ctx, seed, f"{prefix}{n}")(epoch, info)
 
     result = configured_superb(
         ctx.data,
@@ -350,12 +349,11 @@ def policy_stage(
         assert superb is not None
         keep = column.variant == "keep-original" or ctx.config.augment.keep_original
         steps, labels = policy_training_labels(superb, column.label_iteration, keep)
-        model_labels = superb.labels[column.label_iteration]
         targets = _target_rule(
             ctx,
             superb.setup,
             superb.models[column.label_iteration],
-            model_labels,
+            superb.labels[column.label_iteration],
             static=column.variant == "static",
         )
     evaluations: list[dict[str, Any]] = []
@@ -380,15 +378,17 @@ def policy_stage(
     every = ctx.plan.eval_every if 0 < ctx.plan.eval_every < epochs else epochs
     if epochs % every:
         log.warning("eval_every %d does not divide %d epochs", every, epochs)
-    trajectory_ids, scores = trajectory_scores(ctx.data, ctx.setup)
+    ranking: dict[str, np.ndarray] = {}
+    if column.kind == "pbc":  # unconditioned: every step once, in order
+        ids, scores = trajectory_scores(ctx.data, ctx.setup)
+        ranking = {"trajectory_ids": ids, "trajectory_scores": scores}
     model = train_policy(
         ctx.data.observations[steps],
         ctx.data.actions[steps],
         labels,
         policy_config,
         stage_seed(seed, 30, column.seed_index),
-        trajectory_ids=trajectory_ids[steps],
-        trajectory_scores=scores,
+        **ranking,
         progress=ctx.progress,
         on_epoch=on_epoch,
         every=every,
