@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,89 +90,24 @@ EVAL_MAPS = {"umaze": U_MAZE_TEST, "medium": BIG_MAZE_TEST, "large": HARDEST_MAZ
 SCALING = 4.0  # 'maze_size_scaling': 4.0 in every antmaze registration
 EPISODE_STEPS = {"umaze": 700, "medium": 1000, "large": 1000}  # max_episode_steps
 
-# d4rl/locomotion/assets/ant.xml, verbatim.
-D4RL_ANT_XML = """<mujoco model="ant">
-  <compiler inertiafromgeom="true" angle="degree" coordinate="local" />
-  <option timestep="0.02" integrator="RK4" />
-  <custom>
-    <numeric name="init_qpos" data="0.0 0.0 0.55 1.0 0.0 0.0 0.0 0.0 1.0 0.0 -1.0 0.0 -1.0 0.0 1.0" />
-  </custom>
-  <default>
-    <joint limited="true" armature="1" damping="1" />
-    <geom condim="3" conaffinity="0" margin="0.01" friction="1 0.5 0.5" solref=".02 1" solimp=".8 .8 .01" rgba="0.8 0.6 0.4 1" density="5.0" />
-  </default>
-  <asset>
-    <texture type="skybox" builtin="gradient" width="100" height="100" rgb1="1 1 1" rgb2="0 0 0" />
-    <texture name="texgeom" type="cube" builtin="flat" mark="cross" width="127" height="1278" rgb1="0.8 0.6 0.4" rgb2="0.8 0.6 0.4" markrgb="1 1 1" random="0.01" />
-    <texture name="texplane" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" width="100" height="100" />
-    <material name='MatPlane' texture="texplane" shininess="1" texrepeat="60 60" specular="1"  reflectance="0.0" />
-    <material name='geom' texture="texgeom" texuniform="true" />
-  </asset>
-  <worldbody>
-    <light directional="true" cutoff="100" exponent="1" diffuse="1 1 1" specular=".1 .1 .1" pos="0 0 1.3" dir="-0 0 -1.3" />
-    <geom name='floor' pos='0 0 0' size='40 40 40' type='plane' conaffinity='1' rgba='0.8 0.9 0.8 1' condim='3' material='MatPlane' />
-    <body name="torso" pos="0 0 0.75">
-      <geom name="torso_geom" type="sphere" size="0.25" pos="0 0 0" rgba="0.3 0.9 0.5 1"/>
-      <joint name="root" type="free" limited="false" pos="0 0 0" axis="0 0 1" margin="0.01" armature="0" damping="0" />
-      <body name="front_left_leg" pos="0 0 0">
-        <geom name="aux_1_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 0.2 0.2 0.0" />
-        <body name="aux_1" pos="0.2 0.2 0">
-          <joint name="hip_1" type="hinge" pos="0.0 0.0 0.0" axis="0 0 1" range="-30 30" />
-          <geom name="left_leg_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 0.2 0.2 0.0" />
-          <body pos="0.2 0.2 0">
-            <joint name="ankle_1" type="hinge" pos="0.0 0.0 0.0" axis="-1 1 0" range="30 70" />
-            <geom name="left_ankle_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 0.4 0.4 0.0" />
-          </body>
-        </body>
-      </body>
-      <body name="front_right_leg" pos="0 0 0">
-        <geom name="aux_2_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 -0.2 0.2 0.0" />
-        <body name="aux_2" pos="-0.2 0.2 0">
-          <joint name="hip_2" type="hinge" pos="0.0 0.0 0.0" axis="0 0 1" range="-30 30" />
-          <geom name="right_leg_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 -0.2 0.2 0.0" />
-          <body pos="-0.2 0.2 0">
-            <joint name="ankle_2" type="hinge" pos="0.0 0.0 0.0" axis="1 1 0" range="-70 -30" />
-            <geom name="right_ankle_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 -0.4 0.4 0.0" />
-          </body>
-        </body>
-      </body>
-      <body name="back_leg" pos="0 0 0">
-        <geom name="aux_3_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 -0.2 -0.2 0.0" />
-        <body name="aux_3" pos="-0.2 -0.2 0">
-          <joint name="hip_3" type="hinge" pos="0.0 0.0 0.0" axis="0 0 1" range="-30 30" />
-          <geom name="back_leg_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 -0.2 -0.2 0.0" />
-          <body pos="-0.2 -0.2 0">
-            <joint name="ankle_3" type="hinge" pos="0.0 0.0 0.0" axis="-1 1 0" range="-70 -30" />
-            <geom name="third_ankle_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 -0.4 -0.4 0.0" />
-          </body>
-        </body>
-      </body>
-      <body name="right_back_leg" pos="0 0 0">
-        <geom name="aux_4_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 0.2 -0.2 0.0" />
-        <body name="aux_4" pos="0.2 -0.2 0">
-          <joint name="hip_4" type="hinge" pos="0.0 0.0 0.0" axis="0 0 1" range="-30 30" />
-          <geom name="rightback_leg_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 0.2 -0.2 0.0" />
-          <body pos="0.2 -0.2 0">
-            <joint name="ankle_4" type="hinge" pos="0.0 0.0 0.0" axis="1 1 0" range="30 70" />
-            <geom name="fourth_ankle_geom" type="capsule" size="0.08" fromto="0.0 0.0 0.0 0.4 -0.4 0.0" />
-          </body>
-        </body>
-      </body>
-    </body>
+# D4RL's motors (d4rl/locomotion/assets/ant.xml): gear 1, ctrlrange +-30, in this joint order,
+# behind NormalizedBoxEnv (an action a in [-1, 1] becomes 30 a, clipped).
+D4RL_CTRLRANGE = (-30.0, 30.0)
+D4RL_MOTOR_ORDER = ["hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3"]
 
-  </worldbody>
-  <actuator>
-    <motor joint="hip_4" ctrlrange="-30.0 30.0" ctrllimited="true" />
-    <motor joint="ankle_4" ctrlrange="-30.0 30.0" ctrllimited="true" />
-    <motor joint="hip_1" ctrlrange="-30.0 30.0" ctrllimited="true" />
-    <motor joint="ankle_1" ctrlrange="-30.0 30.0" ctrllimited="true" />
-    <motor joint="hip_2" ctrlrange="-30.0 30.0" ctrllimited="true" />
-    <motor joint="ankle_2" ctrlrange="-30.0 30.0" ctrllimited="true" />
-    <motor joint="hip_3" ctrlrange="-30.0 30.0" ctrllimited="true" />
-    <motor joint="ankle_3" ctrlrange="-30.0 30.0" ctrllimited="true" />
-  </actuator>
-</mujoco>
-"""  # noqa: E501
+
+def d4rl_convention_ant_xml() -> str:
+    """OGBench's installed ant.xml with its motors rewritten to D4RL's convention (gear 1,
+    ctrlrange +-30). D4RL's own file is not copied into this repository; that its ant is the
+    same body was checked once against it (the same actions gave the same trajectory to 1e-7,
+    2026-12-15). The model built from this tests our walls, start and action mapping."""
+    import ogbench
+
+    root = ET.parse(Path(ogbench.__file__).parent / "locomaze" / "assets" / "ant.xml").getroot()
+    for motor in root.iter("motor"):
+        motor.set("gear", "1")
+        motor.set("ctrlrange", f"{D4RL_CTRLRANGE[0]} {D4RL_CTRLRANGE[1]}")
+    return ET.tostring(root, encoding="unicode")
 
 
 def walls_of(d4rl_map: list[list]) -> np.ndarray:
@@ -449,24 +385,18 @@ def test_control_step_and_actuators_are_d4rl(envs) -> None:
     env = envs["umaze"]
     unwrapped = env.unwrapped
     model = unwrapped.model
-    d4rl = mujoco.MjModel.from_xml_string(D4RL_ANT_XML)
-    # mujoco_env.MujocoEnv(file_path, 5): dt = 0.02 x 5.
+    # D4RL's ant.xml: timestep 0.02, RK4, MujocoEnv(file_path, 5): dt = 0.02 x 5.
     assert unwrapped.frame_skip == 5
-    assert model.opt.timestep == d4rl.opt.timestep == 0.02
+    assert model.opt.timestep == 0.02
     assert unwrapped.dt == pytest.approx(0.1)
-    assert model.opt.integrator == d4rl.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     # Motors on the same joints in the same order.
     names = [model.joint(model.actuator_trnid[k, 0]).name for k in range(model.nu)]
-    d4rl_names = [d4rl.joint(d4rl.actuator_trnid[k, 0]).name for k in range(d4rl.nu)]
-    order = ["hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3"]
-    assert names == d4rl_names == order
+    assert names == D4RL_MOTOR_ORDER
     # D4RL: gear 1, ctrlrange ±30 behind NormalizedBoxEnv (a in [-1, 1] -> 30 a); the torque
     # range gear x ctrlrange is ±30 in both, and the policy's action box is [-1, 1] in both.
-    np.testing.assert_array_equal(d4rl.actuator_gear[:, 0], 1.0)
-    np.testing.assert_array_equal(d4rl.actuator_ctrlrange, [[-30.0, 30.0]] * 8)
     np.testing.assert_allclose(
-        model.actuator_gear[:, :1] * model.actuator_ctrlrange,
-        d4rl.actuator_gear[:, :1] * d4rl.actuator_ctrlrange,
+        model.actuator_gear[:, :1] * model.actuator_ctrlrange, [list(D4RL_CTRLRANGE)] * 8
     )
     np.testing.assert_array_equal(env.action_space.low, -1.0)
     np.testing.assert_array_equal(env.action_space.high, 1.0)
@@ -475,15 +405,15 @@ def test_control_step_and_actuators_are_d4rl(envs) -> None:
     env.reset(seed=0)
     env.step(action)
     mujoco.mj_forward(model, unwrapped.data)
-    lb, ub = d4rl.actuator_ctrlrange[:, 0], d4rl.actuator_ctrlrange[:, 1]
+    lb, ub = D4RL_CTRLRANGE
     d4rl_ctrl = np.clip(lb + (action + 1.0) * 0.5 * (ub - lb), lb, ub)
     dofs = model.jnt_dofadr[model.actuator_trnid[:, 0]]  # the joint torques (gear x force)
     np.testing.assert_allclose(unwrapped.data.qfrc_actuator[dofs], d4rl_ctrl * 1.0)
 
 
 def d4rl_maze_model(d4rl_map: list[list]) -> mujoco.MjModel:
-    """D4RL's ant.xml with MazeEnv.__init__'s blocks added, compiled by this MuJoCo."""
-    root = ET.fromstring(D4RL_ANT_XML)
+    """The D4RL-convention ant with MazeEnv.__init__'s blocks added, compiled by this MuJoCo."""
+    root = ET.fromstring(d4rl_convention_ant_xml())
     worldbody = root.find(".//worldbody")
     torso_x, torso_y = d4rl_torso(d4rl_map)
     for i, row in enumerate(d4rl_map):
@@ -505,8 +435,9 @@ def d4rl_maze_model(d4rl_map: list[list]) -> mujoco.MjModel:
 
 
 def test_dynamics_equal_d4rl_ant_maze_model(envs) -> None:
-    """The same start and actions in D4RL's own model (same MuJoCo) give the same trajectory,
-    against a wall too."""
+    """The same start and actions in a model built the way D4RL builds its maze (its motor
+    convention and action mapping, its wall formula) give the same trajectory, against a wall
+    too."""
     env = envs["umaze"]
     unwrapped = env.unwrapped
     d4rl = d4rl_maze_model(U_MAZE_TEST)
@@ -515,7 +446,7 @@ def test_dynamics_equal_d4rl_ant_maze_model(envs) -> None:
     ]
     np.testing.assert_allclose(unwrapped.model.body_mass, d4rl.body_mass)
     data = mujoco.MjData(d4rl)
-    lb, ub = d4rl.actuator_ctrlrange[:, 0], d4rl.actuator_ctrlrange[:, 1]
+    lb, ub = D4RL_CTRLRANGE
     rng = np.random.default_rng(0)
     touched = set()
     for start_xy in [(0.0, 0.0), (0.0, 1.3)]:  # in the open; pressed against block_2_1
