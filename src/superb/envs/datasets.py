@@ -40,7 +40,7 @@ def _write_raw(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def is_available(spec: DatasetSpec, size: int | None = None, seed: int = 0) -> bool:
     if spec.origin == "generated":
-        return cache_path(spec, size or spec.default_size, seed).exists()
+        return cache_path(spec, spec.default_size if size is None else size, seed).exists()
     if spec.origin == "minari":
         from superb.data.minari_io import resolve_minari
 
@@ -48,15 +48,19 @@ def is_available(spec: DatasetSpec, size: int | None = None, seed: int = 0) -> b
     return _find_file(spec) is not None
 
 
+def _places(spec: DatasetSpec) -> tuple[Path, ...]:
+    """Where a user's file for ``spec`` is looked for, in order."""
+    return spec.search_paths or ((spec.path,) if spec.path is not None else ())
+
+
 def _find_file(spec: DatasetSpec) -> Path | None:
     """The first of the places a user's file is looked for that holds it."""
-    places = spec.search_paths or ((spec.path,) if spec.path is not None else ())
-    return next((path for path in places if path.exists()), None)
+    return next((path for path in _places(spec) if path.exists()), None)
 
 
 def _not_found(spec: DatasetSpec) -> DataError:
     """Every place looked in, and where the file should go, on one line."""
-    places = spec.search_paths or ((spec.path,) if spec.path is not None else ())
+    places = _places(spec)
     notes = {}
     if spec.origin == "d4rl":
         notes = {
@@ -125,8 +129,8 @@ def load(
         raise _not_found(spec)
     data = read_dataset(path)
     env = spec.env
-    dim = env.observation_dim if env is not None else None
-    if env is not None and dim is not None and data.observations.shape[1:] != (dim,):
+    dim = None if env is None else env.observation_dim
+    if dim is not None and data.observations.shape[1:] != (dim,):
         raise DataError(
             "observations",
             f"have shape {data.observations.shape[1:]}, but '{spec.name}' is evaluated in "
