@@ -459,6 +459,10 @@ def data_convert(
 
 # ------------------------------------------------------------------------ the main job
 DEMO_DATASET = "pointmaze-medium-stitch-singletask"
+DEFAULT_METHODS = "bc,rvs,superb"
+DEFAULT_ITERATIONS = "1,2,3"
+DEFAULT_SEEDS = "1"
+DEFAULT_PRESET = "quick"
 DEMO_SIZE = 200_000
 QUICK_EPISODES = 20
 
@@ -546,14 +550,16 @@ def run(
             help="Comma list of bc, pbc, rvs, superb, iql, and Table 2's ablations "
             "superb-keep-original, superb-static, superb-undiscounted."
         ),
-    ] = ("bc,rvs,superb"),
-    iterations: Annotated[str, typer.Option(help="SUPERB iteration counts, e.g. 1,2,3.")] = (
-        "1,2,3"
-    ),
+    ] = DEFAULT_METHODS,
+    iterations: Annotated[
+        str, typer.Option(help="SUPERB iteration counts, e.g. 1,2,3.")
+    ] = DEFAULT_ITERATIONS,
     seeds: Annotated[
         str, typer.Option(help="Training seeds: N (0..N-1) or START:STOP (START..STOP-1).")
-    ] = "1",
-    preset: Annotated[str, typer.Option(help="quick, paper-antmaze or paper-gym.")] = "quick",
+    ] = DEFAULT_SEEDS,
+    preset: Annotated[
+        str, typer.Option(help="quick, paper-antmaze or paper-gym.")
+    ] = DEFAULT_PRESET,
     config_file: Annotated[
         Path | None, typer.Option("--config", help="TOML/YAML/JSON file of config fields.")
     ] = None,
@@ -587,10 +593,10 @@ def run(
     if resume is not None:
         given = {
             "--dataset": dataset != DEMO_DATASET,
-            "--methods": methods != "bc,rvs,superb",
-            "--iterations": iterations != "1,2,3",
-            "--seeds": seeds != "1",
-            "--preset": preset != "quick",
+            "--methods": methods != DEFAULT_METHODS,
+            "--iterations": iterations != DEFAULT_ITERATIONS,
+            "--seeds": seeds != DEFAULT_SEEDS,
+            "--preset": preset != DEFAULT_PRESET,
             "--config": config_file is not None,
             "--set": bool(overrides),
             "--data-size": data_size is not None,
