@@ -170,8 +170,11 @@ def _metadata_value(node: object) -> object:
     return text if len(text) <= MAX_METADATA_TEXT else text[:MAX_METADATA_TEXT] + "..."
 
 
-def _read_arrays(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
-    """The file's datasets (scalars refused) and the summary of its ``metadata/`` group."""
+def _read_arrays(
+    path: Path,
+) -> tuple[dict[str, np.ndarray], dict[str, object], dict[str, object]]:
+    """The file's datasets (scalars refused), the summary of its ``metadata/`` group, and the
+    root attributes this package writes (``superb``: augmentation config; ``has_rewards``)."""
     import h5py
 
     read_head(path)  # missing or unreadable (permissions) is not "corrupt"
@@ -184,11 +187,12 @@ def _read_arrays(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
         ) from None
     arrays: dict[str, np.ndarray] = {}
     file_metadata: dict[str, object] = {}
+    attributes: dict[str, object] = {}
     with handle:
         if "superb" in handle.attrs:
-            arrays["__superb__"] = np.asarray(str(handle.attrs["superb"]))
+            attributes["superb"] = str(handle.attrs["superb"])
         if "has_rewards" in handle.attrs:
-            arrays["__has_rewards__"] = np.asarray(bool(handle.attrs["has_rewards"]))
+            attributes["has_rewards"] = bool(handle.attrs["has_rewards"])
 
         def visit(name: str, node: object) -> None:
             if isinstance(node, h5py.Dataset):
@@ -224,7 +228,7 @@ def _read_arrays(path: Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
                     raise DataError(name, "cannot be read (truncated file?)", str(path)) from None
 
         handle.visititems(visit)
-    return arrays, file_metadata
+    return arrays, file_metadata, attributes
 
 
 def read_d4rl(path: str | os.PathLike[str], *, repair_boundaries: bool = True) -> Trajectories:
@@ -235,7 +239,7 @@ def read_d4rl(path: str | os.PathLike[str], *, repair_boundaries: bool = True) -
     from the ant's xy otherwise when the file is D4RL AntMaze data (module docstring).
     """
     path = Path(path)
-    arrays, file_metadata = _read_arrays(path)
+    arrays, file_metadata, attributes = _read_arrays(path)
     try:
         for key in REQUIRED:
             if key not in arrays:
@@ -276,8 +280,8 @@ def read_d4rl(path: str | os.PathLike[str], *, repair_boundaries: bool = True) -
                 timeouts = new
             elif added and any(flag is timeouts for flag in usable):
                 timeouts = np.where(new, True, timeouts)  # other values stay for validation
-        superb = arrays.pop("__superb__", None)
-        has_rewards = bool(arrays.pop("__has_rewards__", True))
+        superb = attributes.get("superb")
+        has_rewards = bool(attributes.get("has_rewards", True))
         extras = {k: v for k, v in arrays.items() if k not in CORE}
         data = Trajectories.from_arrays(
             observations=observations,
