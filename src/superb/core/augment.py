@@ -213,6 +213,7 @@ def run_superb(
     load_model: Callable[[int], Any] | None = None,
     save_model: Callable[[int, Any], None] | None = None,
     log: Callable[[int, int, dict[str, float]], None] | None = None,
+    stop: Callable[[tuple[np.ndarray, ...]], bool] | None = None,
 ) -> SuperbResult:
     """Algorithm 1: ``iterations`` rounds of (fresh QRN on the current labels, propose a
     label for every successor state, relabel, keep only the newest labels).
@@ -224,6 +225,8 @@ def run_superb(
     ``save_model(n, model)`` let a caller checkpoint the QRNs: a loaded model replaces training
     (labels follow from models exactly, so a resumed run gives the same labels).
     ``log(n, epoch, info)`` receives the training loss of fit ``n`` after every epoch.
+    ``stop(labels)``, called after each new iteration's labels, ends the loop early when it
+    returns true (``--iterations auto``): the run then has ``len(labels) - 1`` iterations.
     """
     from superb.core.qrn import propose_labels, train_qrn
 
@@ -238,14 +241,15 @@ def run_superb(
     observations = np.asarray(data.observations, dtype=np.float32)
     successors = data.successor_observations().astype(np.float32, copy=False)
     labels = [monte_carlo_labels(data, setup)]
-    models = []
-    fits = iterations + int(train_final_model)
-    steps = range(fits)
+    models: list[Any] = []
+    last = iterations
+    bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        steps = tqdm(steps, desc="SUPERB", unit="QRN")
-    for n in steps:
+        bar = tqdm(total=iterations + int(train_final_model), desc="SUPERB", unit="QRN")
+    n = 0
+    while n < last or (n == last and train_final_model):
         model = load_model(n) if load_model is not None else None
         if model is None:
             model = train_qrn(
@@ -259,7 +263,9 @@ def run_superb(
             if save_model is not None:
                 save_model(n, model)
         models.append(model)
-        if n == iterations:
+        if bar is not None:
+            bar.update()
+        if n == last:
             break
         proposals = propose_labels(model, successors, aggregate=aggregate, top_k=top_k)
         if clip_targets:
@@ -275,6 +281,13 @@ def run_superb(
                 rewards=setup.rewards,
             )
         )
+        n += 1
+        if n < last and stop is not None and stop(tuple(labels)):
+            last = n
+            if bar is not None:
+                bar.total = n + int(train_final_model)
+    if bar is not None:
+        bar.close()
     statistics = tuple(label_statistics(lab, setup.floor) for lab in labels)
     return SuperbResult(tuple(labels), tuple(models), setup, statistics)
 

@@ -22,6 +22,16 @@ minimiser is an expectile. With ``kappa = 1`` on normalised targets (the paper's
 narrow conditional distribution is learned as expectile-like values, less spread than its
 quantiles. That is the paper's method, kept as is.
 
+Bounded head (``head="bounded"``, issue 18). The free head's outputs are unconstrained, and
+near the goal its top quantiles extrapolate above the greatest feasible return although no
+training target is above it (measured: +16 on the medium point maze, +85 on the large one);
+augmentation then clipped proposals afterwards. The bounded head maps each raw output ``z``
+onto the feasible range itself: ``floor + (ceiling - floor) * sigmoid(z)`` when both ends of
+``[clip_low, clip_high]`` are finite, ``ceiling - softplus(z)`` (or ``floor + softplus(z)``)
+when only one is; the range is applied in normalised units, so de-normalised outputs lie in
+``[clip_low, clip_high]`` up to float rounding. It needs the range: ``run_superb`` sets it
+from the labels' feasible range when ``clip_targets`` is on.
+
 Quantile order. The outputs of one member are not constrained to be ascending (QR outputs can
 cross); :func:`predict_quantiles` returns them raw and :func:`aggregate_top_k` sorts them.
 """
@@ -55,6 +65,7 @@ from superb.errors import DataError, SuperbError
 
 __all__ = [
     "AGGREGATES",
+    "HEADS",
     "QRNConfig",
     "QRNModel",
     "aggregate_top_k",
@@ -71,6 +82,7 @@ __all__ = [
 ]
 
 AGGREGATES: tuple[str, ...] = ("mean", "min")
+HEADS: tuple[str, ...] = ("free", "bounded")
 CHECKPOINT_KIND = "superb-qrn-v1"
 
 Params = tuple[dict[str, jax.Array], ...]
@@ -83,6 +95,7 @@ class QRNConfig:
     ``hidden`` lists the hidden-layer widths (``()`` gives a linear model). ``clip_low`` and
     ``clip_high`` clip the training targets (before normalisation), e.g. to AntMaze's feasible
     ``[-1/(1-gamma), 0]``. ``predict_batch_size`` bounds the states per prediction chunk.
+    ``head="bounded"`` keeps every output inside ``[clip_low, clip_high]`` (module docstring).
     """
 
     members: int = 5
@@ -98,9 +111,11 @@ class QRNConfig:
     clip_low: float | None = None
     clip_high: float | None = None
     predict_batch_size: int = 65536
+    head: str = "free"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(self.hidden))
+        _require(self.head in HEADS, "head", f"one of {', '.join(HEADS)}")
         for name in ("members", "num_quantiles", "batch_size", "predict_batch_size"):
             _require(is_int(getattr(self, name)) and getattr(self, name) >= 1, name, ">= 1")
         _require(is_int(self.epochs) and self.epochs >= 0, "epochs", ">= 0")
@@ -166,6 +181,42 @@ class QRNModel:
     def obs_dim(self) -> int:
         return int(self.obs_mean.shape[0])
 
+    @property
+    def head_bounds(self) -> jax.Array:
+        """The clip range in normalised target units, ``[low, high]`` float32 (+-inf: open)."""
+        return normalised_bounds(self.config, self.target_mean, self.target_std)
+
+
+def normalised_bounds(config: QRNConfig, mean: Any, std: Any) -> jax.Array:
+    low = -np.inf if config.clip_low is None else (config.clip_low - float(mean)) / float(std)
+    high = np.inf if config.clip_high is None else (config.clip_high - float(mean)) / float(std)
+    return jnp.asarray([low, high], dtype=jnp.float32)
+
+
+def head_mode(config: QRNConfig) -> str:
+    """How outputs are bounded: ``free``, ``sigmoid`` (both ends), ``below`` (a ceiling only)
+    or ``above`` (a floor only)."""
+    if config.head == "free":
+        return "free"
+    low, high = config.clip_low is not None, config.clip_high is not None
+    if not (low or high):
+        raise SuperbError(
+            "QRNConfig.head='bounded' needs the feasible return range (clip_low and/or "
+            "clip_high; labels.clip_targets=true sets it from the rewards and gamma)"
+        )
+    return "sigmoid" if low and high else ("below" if high else "above")
+
+
+def apply_head(raw: jax.Array, bounds: jax.Array, mode: str) -> jax.Array:
+    """Map raw network outputs onto the range ``bounds = [low, high]`` (normalised units)."""
+    if mode == "free":
+        return raw
+    if mode == "sigmoid":
+        return bounds[0] + (bounds[1] - bounds[0]) * jax.nn.sigmoid(raw)
+    if mode == "below":
+        return bounds[1] - jax.nn.softplus(raw)
+    return bounds[0] + jax.nn.softplus(raw)
+
 
 # ----------------------------------------------------------------------------- loss
 
@@ -223,6 +274,7 @@ def _train_epoch(
     key: jax.Array,
     x: jax.Array,
     y: jax.Array,
+    bounds: jax.Array,
     *,
     config: QRNConfig,
     batch_size: int,
@@ -236,8 +288,11 @@ def _train_epoch(
     order = order[:, : num_batches * batch_size].reshape(config.members, num_batches, batch_size)
     order = jnp.swapaxes(order, 0, 1)  # (num_batches, members, batch)
 
+    mode = head_mode(config)
+
     def member_loss(member_params: Params, xb: jax.Array, yb: jax.Array) -> jax.Array:
-        return huber_quantile_loss(_mlp(member_params, xb), yb, config.kappa)
+        predictions = apply_head(_mlp(member_params, xb), bounds, mode)
+        return huber_quantile_loss(predictions, yb, config.kappa)
 
     grad_fn = jax.vmap(jax.value_and_grad(member_loss))
 
@@ -301,6 +356,7 @@ def train_qrn(
         raise SuperbError(f"seed must be an int, got {seed!r}")
 
     y = _clip_targets(y, config)
+    head_mode(config)  # a bounded head without a range is refused before any work
     obs_mean, obs_std = mean_std(obs)
     target_mean, target_std = mean_std(y)
     x = jnp.asarray(_normalise(obs, obs_mean, obs_std))
@@ -325,6 +381,7 @@ def train_qrn(
             jax.random.fold_in(data_key, epoch),
             x,
             t,
+            normalised_bounds(config, target_mean, target_std),
             config=config,
             batch_size=batch_size,
             num_batches=num_batches,
@@ -363,13 +420,21 @@ def _blocked(fn: Callable[[jax.Array], jax.Array], x: jax.Array) -> jax.Array:
     return out.reshape(n, *out.shape[2:])
 
 
-def _members_last(params: Params, x: jax.Array) -> jax.Array:
-    return jnp.swapaxes(ensemble_forward(params, x), 0, 1)  # (rows, members, Q)
+def _members_last(params: Params, bounds: jax.Array, mode: str, x: jax.Array) -> jax.Array:
+    raw = jnp.swapaxes(ensemble_forward(params, x), 0, 1)  # (rows, members, Q)
+    return apply_head(raw, bounds, mode)
 
 
-@jax.jit
-def _quantiles_normalised(params: Params, x: jax.Array) -> jax.Array:
-    return _blocked(partial(_members_last, params), x)
+@partial(jax.jit, static_argnames=("mode",))
+def _quantiles_normalised(
+    params: Params, bounds: jax.Array, x: jax.Array, *, mode: str
+) -> jax.Array:
+    return _blocked(partial(_members_last, params, bounds, mode), x)
+
+
+def _quantile_fn(model: QRNModel) -> Callable[[jax.Array], jax.Array]:
+    mode = head_mode(model.config)
+    return partial(_quantiles_normalised, model.params, model.head_bounds, mode=mode)
 
 
 def _chunk_size(n: int, limit: int) -> int:
@@ -419,8 +484,9 @@ def predict_quantiles(model: QRNModel, observations: np.ndarray) -> np.ndarray:
     ``[clip_low, clip_high]``. Computed in chunks of ``predict_batch_size`` states; the result
     itself takes ``8 * N * members * Q`` bytes (use :func:`propose_labels` for large N).
     """
-    fn = partial(_quantiles_normalised, model.params)
-    blocks = [_denormalise(model, q) for q in _device_chunks(model, observations, fn)]
+    blocks = [
+        _denormalise(model, q) for q in _device_chunks(model, observations, _quantile_fn(model))
+    ]
     if not blocks:
         return np.zeros((0, model.config.members, model.config.num_quantiles))
     return np.concatenate(blocks, axis=0)
@@ -455,10 +521,13 @@ def aggregate_top_k(quantiles: np.ndarray, aggregate: str = "mean", top_k: int =
     return _aggregate_top_k(np, q, aggregate, int(top_k))
 
 
-@partial(jax.jit, static_argnames=("aggregate", "top_k"))
-def _propose_normalised(params: Params, x: jax.Array, *, aggregate: str, top_k: int) -> jax.Array:
+@partial(jax.jit, static_argnames=("mode", "aggregate", "top_k"))
+def _propose_normalised(
+    params: Params, bounds: jax.Array, x: jax.Array, *, mode: str, aggregate: str, top_k: int
+) -> jax.Array:
     return _blocked(
-        lambda xb: _aggregate_top_k(jnp, _members_last(params, xb), aggregate, top_k), x
+        lambda xb: _aggregate_top_k(jnp, _members_last(params, bounds, mode, xb), aggregate, top_k),
+        x,
     )
 
 
@@ -482,11 +551,17 @@ def propose_labels(
     _check_aggregation(aggregate, top_k, model.config.num_quantiles)
     top_k = int(top_k)
     if _aggregate_on_host():
-        fn = partial(_quantiles_normalised, model.params)
-        chunks = _device_chunks(model, observations, fn)
+        chunks = _device_chunks(model, observations, _quantile_fn(model))
         parts = [_denormalise(model, _aggregate_top_k(np, q, aggregate, top_k)) for q in chunks]
     else:
-        fn = partial(_propose_normalised, model.params, aggregate=aggregate, top_k=top_k)
+        fn = partial(
+            _propose_normalised,
+            model.params,
+            model.head_bounds,
+            mode=head_mode(model.config),
+            aggregate=aggregate,
+            top_k=top_k,
+        )
         parts = [_denormalise(model, p) for p in _device_chunks(model, observations, fn)]
     return np.concatenate(parts) if parts else np.zeros(0)
 

@@ -467,14 +467,35 @@ DEMO_SIZE = 200_000
 QUICK_EPISODES = 20
 
 
-def _int_list(text: str, what: str) -> tuple[int, ...]:
-    try:
-        values = tuple(int(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise SuperbError(f"{what} must be comma-separated integers, got '{text}'") from None
-    if not values:
-        raise SuperbError(f"{what} is empty")
-    return values
+def parse_iterations(text: str) -> tuple[tuple[int, ...], int]:
+    """``"1,2,3"`` -> ((1, 2, 3), 0); ``"auto"`` -> ((), 4); ``"1,2,auto:6"`` -> ((1, 2), 6):
+    fixed iteration counts, and the bound of SB(auto) (0: none)."""
+    from superb.core.stopping import StoppingRule
+
+    fixed: list[int] = []
+    auto = 0
+    for token in (t.strip() for t in text.split(",")):
+        if not token:
+            continue
+        word, sep, bound = token.partition(":")
+        if word == "auto":
+            try:
+                auto = int(bound) if sep else StoppingRule().max_iterations
+            except ValueError:
+                raise SuperbError(
+                    f"--iterations: 'auto:M' needs an integer M (the most iterations), "
+                    f"got '{token}'"
+                ) from None
+            continue
+        try:
+            fixed.append(int(token))
+        except ValueError:
+            raise SuperbError(
+                f"--iterations must be comma-separated integers and/or auto[:M], got '{text}'"
+            ) from None
+    if not fixed and not auto:
+        raise SuperbError("--iterations is empty")
+    return tuple(fixed), auto
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -552,7 +573,11 @@ def run(
         ),
     ] = DEFAULT_METHODS,
     iterations: Annotated[
-        str, typer.Option(help="SUPERB iteration counts, e.g. 1,2,3.")
+        str,
+        typer.Option(
+            help="SUPERB iteration counts, e.g. 1,2,3; 'auto' (or auto:M, at most M "
+            "iterations) adds SB(auto), N chosen from the labels."
+        ),
     ] = DEFAULT_ITERATIONS,
     seeds: Annotated[
         str, typer.Option(help="Training seeds: N (0..N-1) or START:STOP (START..STOP-1).")
@@ -584,7 +609,7 @@ def run(
 
     from superb.pipeline.config import apply_overrides, config_from_dict, config_to_dict, get_preset
     from superb.pipeline.plan import RunPlan
-    from superb.pipeline.report import diagnostics_table, plot_all, results_table
+    from superb.pipeline.report import auto_table, diagnostics_table, plot_all, results_table
     from superb.pipeline.run import prepare_inputs, run_experiment
     from superb.pipeline.rundir import load_run_config, new_run_dir
 
@@ -627,10 +652,12 @@ def run(
             config = config_from_dict(merged)
         config = apply_overrides(config, list(overrides or []))
         is_demo = dataset == DEMO_DATASET and data_size is None
+        fixed_iterations, auto_iterations = parse_iterations(iterations)
         plan = RunPlan(
             dataset=dataset,
             methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
-            iterations=_int_list(iterations, "--iterations"),
+            iterations=fixed_iterations,
+            auto_iterations=auto_iterations,
             seeds=parse_seeds(seeds),
             data_seed=data_seed,
             data_size=DEMO_SIZE if is_demo else data_size,
@@ -654,9 +681,10 @@ def run(
     typer.echo("")
     typer.echo(results_table([results]))
     typer.echo("")
-    if diagnostics := diagnostics_table(results):
-        typer.echo(diagnostics)
-        typer.echo("")
+    for extra in (auto_table(results), diagnostics_table(results)):
+        if extra:
+            typer.echo(extra)
+            typer.echo("")
     for path in plots:
         typer.echo(f"plot: {path}")
     typer.echo(f"results: {run_dir / 'results.md'}, {run_dir / 'results.json'}")
@@ -673,7 +701,13 @@ def report(
 ) -> None:
     """A Table-1 style Markdown table over runs, and the plots as PNG."""
     from superb.pipeline.paper_table1 import paper_table
-    from superb.pipeline.report import diagnostics_table, load_results, plot_all, results_table
+    from superb.pipeline.report import (
+        auto_table,
+        diagnostics_table,
+        load_results,
+        plot_all,
+        results_table,
+    )
 
     results = [load_results(d) for d in run_dirs]
     typer.echo(results_table(results))
@@ -682,9 +716,10 @@ def report(
         typer.echo("")
         typer.echo(paper_table(names) or "The paper's Table 1 reports none of these tasks.")
     for result in results:
-        if diagnostics := diagnostics_table(result):
-            typer.echo("")
-            typer.echo(diagnostics)
+        for extra in (auto_table(result), diagnostics_table(result)):
+            if extra:
+                typer.echo("")
+                typer.echo(extra)
     for path in plot_all(list(run_dirs), out or (run_dirs[0] / "plots")):
         typer.echo(f"plot: {path}")
 

@@ -38,6 +38,7 @@ from superb.agents.rvs import PolicyConfig
 from superb.core.augment import END_RULES
 from superb.core.qrn import AGGREGATES, QRNConfig
 from superb.core.returns import REWARD_TRANSFORMS
+from superb.core.stopping import StoppingRule
 from superb.errors import SuperbError
 
 __all__ = [
@@ -95,8 +96,26 @@ class AugmentConfig:
     # Table 2's ablation for every SB(n) column: the policy trains on the Monte-Carlo labels
     # too (every step twice); the method superb-keep-original adds it as a column of its own
     keep_original: bool = False
+    # --iterations auto (superb.core.stopping): stop at the first N whose reach (the fraction of
+    # steps raised above their Monte-Carlo label by auto_margin of its range) is auto_target,
+    # or when an iteration raises fewer than auto_min_gain more steps
+    auto_target: float = 0.6
+    auto_margin: float = 0.05
+    auto_min_gain: float = 0.01
+
+    def stopping_rule(self, max_iterations: int) -> StoppingRule:
+        return StoppingRule(
+            max_iterations=max_iterations,
+            margin=self.auto_margin,
+            target=self.auto_target,
+            min_gain=self.auto_min_gain,
+        )
 
     def __post_init__(self) -> None:
+        try:
+            self.stopping_rule(1)
+        except SuperbError as error:
+            raise SuperbError(f"augment.auto_*: {error}") from None
         if not isinstance(self.keep_original, bool):
             raise SuperbError(
                 f"augment.keep_original must be true or false, got {self.keep_original!r}"

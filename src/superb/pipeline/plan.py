@@ -18,6 +18,8 @@ class RunPlan:
     dataset: str
     methods: tuple[str, ...] = ("bc", "rvs", "superb")
     iterations: tuple[int, ...] = (1, 2, 3)
+    # the most iterations the SB(auto) column may choose (--iterations auto[:M]); 0: no SB(auto)
+    auto_iterations: int = 0
     seeds: tuple[int, ...] = (0,)
     data_seed: int = 0
     data_size: int | None = None  # transitions of a generated dataset; None: its default
@@ -29,13 +31,17 @@ class RunPlan:
         if not self.methods:
             raise SuperbError("choose at least one method")
         uses_superb = any(m.startswith("superb") for m in self.methods)
+        if not is_int(self.auto_iterations) or not 0 <= self.auto_iterations <= 99:
+            raise SuperbError(f"--iterations auto:M needs M in 1..99, got {self.auto_iterations}")
         if uses_superb and (
-            not self.iterations or min(self.iterations) < 1 or max(self.iterations) > 99
+            (not self.iterations and not self.auto_iterations)
+            or (self.iterations and (min(self.iterations) < 1 or max(self.iterations) > 99))
         ):
             raise SuperbError(
-                f"--iterations must be counts in 1..99, e.g. 1,2,3, got {self.iterations}"
+                f"--iterations must be counts in 1..99 and/or auto, e.g. 1,2,3 or auto, "
+                f"got {self.iterations}"
             )
-        expand_methods(self.methods, self.iterations)  # unknown methods fail here
+        expand_methods(self.methods, self.iterations, self.auto_iterations)  # unknown methods
         if not self.seeds:
             raise SuperbError("choose at least one seed")
         if not all(is_int(s) and s >= 0 for s in self.seeds):
@@ -57,4 +63,4 @@ class RunPlan:
     @property
     def columns(self) -> list[Column]:
         """Every column of the table, in table order."""
-        return expand_methods(self.methods, self.iterations)
+        return expand_methods(self.methods, self.iterations, self.auto_iterations)

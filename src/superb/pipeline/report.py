@@ -19,7 +19,7 @@ from superb.common.jsonio import read_json
 from superb.common.tables import markdown_table
 from superb.pipeline.columns import Column
 
-__all__ = ["load_results", "plot_all", "results_table"]
+__all__ = ["auto_table", "diagnostics_table", "load_results", "plot_all", "results_table"]
 
 
 def load_results(run_dir: str | Path) -> dict[str, Any]:
@@ -88,6 +88,19 @@ def results_table(results: list[dict[str, Any]]) -> str:
     if not all(r.get("evaluated", True) for r in results):
         text += " Datasets without a known evaluation environment have no scores."
     return text
+
+
+def auto_table(result: dict[str, Any]) -> str:
+    """Which N SB(auto) chose per seed, and why (empty without SB(auto))."""
+    chosen = result.get("auto_iterations") or {}
+    if not chosen:
+        return ""
+    rows = [
+        [seed, c["iterations"], " ".join(f"{r:.2f}" for r in c["reach"][1:]), c["reason"]]
+        for seed, c in sorted(chosen.items(), key=lambda item: int(item[0]))
+    ]
+    headers = ["seed", "N chosen", "reach after iterations 1..", "why"]
+    return "SB(auto), iterations chosen from the labels:\n\n" + markdown_table(headers, rows)
 
 
 def diagnostics_table(result: dict[str, Any]) -> str:

@@ -34,7 +34,8 @@ from typing import Any
 from superb.common import jsonio
 from superb.common.atomic import write_text
 from superb.core.augment import SuperbResult
-from superb.pipeline.columns import Column
+from superb.core.stopping import choose_iterations
+from superb.pipeline.columns import AUTO_KEY, Column
 from superb.pipeline.config import SuperbConfig
 from superb.pipeline.metrics import MetricsLog
 from superb.pipeline.plan import RunPlan
@@ -78,12 +79,40 @@ def prepare_inputs(plan: RunPlan, config: SuperbConfig, *, progress: bool = True
 
 def _label_runs(ctx: Context, seed: int, cols: list[Column]) -> dict[str, SuperbResult]:
     """One SUPERB run per label source the columns need, to the largest iteration count:
-    ``""`` (RvS, SB(n) and its keep-original and static variants) and ``"undiscounted"``."""
+    ``""`` (RvS, SB(n) and its keep-original and static variants) and ``"undiscounted"``.
+    With SB(auto) the run stops once its rule has chosen and every fixed SB(n) has labels."""
     runs = {}
     for source in sorted({c.label_source for c in cols if c.conditioned}):
-        top = max(c.label_iteration for c in cols if c.conditioned and c.label_source == source)
-        runs[source] = superb_stage(ctx, seed, top, source)
+        conditioned = [c for c in cols if c.conditioned and c.label_source == source]
+        top = max(c.label_iteration for c in conditioned)
+        stop = None
+        if auto := [c for c in conditioned if c.kind == "auto"]:
+            fixed = max((c.label_iteration for c in conditioned if c.kind != "auto"), default=0)
+            rule = ctx.config.augment.stopping_rule(auto[0].n)
+
+            def stop(labels: tuple[Any, ...], rule: Any = rule, fixed: int = fixed) -> bool:
+                return len(labels) - 1 >= fixed and choose_iterations(labels, rule).decided
+
+        runs[source] = superb_stage(ctx, seed, top, source, stop=stop)
     return runs
+
+
+def _auto_record(
+    ctx: Context,
+    seed: int,
+    column: Column,
+    superb: SuperbResult,
+    records: dict[str, dict[int, dict[str, Any]]],
+) -> dict[str, Any]:
+    """SB(auto) for one seed: the rule's N from the labels, then SB(N)'s record (trained here
+    unless the run has the column SB(N) too: the same policy, so it is not trained twice)."""
+    choice = choose_iterations(superb.labels, ctx.config.augment.stopping_rule(column.n))
+    chosen = Column("sb", choice.iterations)
+    record = records.get(chosen.key, {}).get(seed)
+    if record is None:
+        record = policy_stage(ctx, seed, chosen, superb)
+    log.info("seed %d: SB(auto) chose %d iterations (%s)", seed, choice.iterations, choice.reason)
+    return {**record, "column": column.key, "auto": choice.to_json()}
 
 
 def run_experiment(
@@ -95,7 +124,7 @@ def run_experiment(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Run (or resume) every seed and column of ``plan`` in ``run_dir``; the results."""
-    from superb.pipeline.report import diagnostics_table, results_table
+    from superb.pipeline.report import auto_table, diagnostics_table, results_table
 
     start = time.perf_counter()
     inputs = inputs or prepare_inputs(plan, config, progress=progress)
@@ -124,6 +153,9 @@ def run_experiment(
                 log.info("seed %d: %s", seed, column.name)
                 if column.kind == "iql":
                     records[column.key][seed] = iql_stage(ctx, seed)
+                elif column.kind == "auto":
+                    superb = runs[column.label_source]
+                    records[column.key][seed] = _auto_record(ctx, seed, column, superb, records)
                 else:
                     superb = runs[column.label_source] if column.conditioned else None
                     records[column.key][seed] = policy_stage(ctx, seed, column, superb)
@@ -141,12 +173,15 @@ def run_experiment(
         "eval_actions": config.evaluation.actions,
         "records": {c.key: [records[c.key][s] for s in plan.seeds] for c in cols},
         "label_statistics": {str(s): v for s, v in label_stats.items()},
+        "auto_iterations": {
+            str(s): records[AUTO_KEY][s]["auto"] for s in plan.seeds if AUTO_KEY in records
+        },
         "gamma": inputs.setup.gamma,
         "floor": inputs.setup.floor,
         "wall_seconds": time.perf_counter() - start,
     }
     write_text(run_dir / "results.json", jsonio.dumps(results, indent=1))
-    diagnostics = diagnostics_table(results)
-    table = results_table([results]) + ("\n\n" + diagnostics if diagnostics else "")
+    extras = [text for text in (auto_table(results), diagnostics_table(results)) if text]
+    table = "\n\n".join([results_table([results]), *extras])
     write_text(run_dir / "results.md", table + "\n")
     return results

@@ -140,8 +140,15 @@ def _verified(path: Path, load: Callable[[Path], Any]) -> Any:
         return None
 
 
-def superb_stage(ctx: Context, seed: int, iterations: int, variant: str = "") -> SuperbResult:
-    """Labels and QRNs for iterations 0..N (reusing verified QRN checkpoints on resume).
+def superb_stage(
+    ctx: Context,
+    seed: int,
+    iterations: int,
+    variant: str = "",
+    stop: Callable[[tuple[np.ndarray, ...]], bool] | None = None,
+) -> SuperbResult:
+    """Labels and QRNs for iterations 0..N (reusing verified QRN checkpoints on resume);
+    ``stop(labels)`` may end it sooner (``--iterations auto``, see :func:`run_superb`).
 
     ``variant="undiscounted"`` is Table 2's ablation: its own run on :func:`undiscounted_setup`,
     with its files named ``qrn-undiscounted-N.msgpack`` and ``labels-undiscounted.npz``.
@@ -174,6 +181,7 @@ def superb_stage(ctx: Context, seed: int, iterations: int, variant: str = "") ->
         load_model=load_model,
         save_model=save_model,
         log=log_fit,
+        stop=stop,
     )
     if not variant:
         _add_diagnostics(ctx, result)
