@@ -363,3 +363,36 @@ def test_metrics_log_drops_a_half_written_last_line(tmp_path: Path) -> None:
     log.close()
     lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
     assert [json.loads(line)["epoch"] for line in lines] == [1, 2]
+
+
+def test_auto_iterations_trains_the_chosen_sb_n(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SB(auto) is SB(N) for the N the rule picks from the saved labels: with SB(1) in the
+    run it reuses SB(1)'s policy when N = 1; alone it trains SB(N) and nothing else."""
+    from superb.core.stopping import StoppingRule, choose_iterations
+
+    for iterations, name in (("1,auto:3", "both"), ("auto:3", "alone")):
+        runs = tmp_path / name
+        args = run_args(runs)
+        args[args.index("--iterations") + 1] = iterations
+        args[args.index("--methods") + 1] = "rvs,superb"
+        out = invoke(args, capsys)
+        run_dir = only_run(runs)
+        results = json.loads((run_dir / "results.json").read_text())
+        chosen = results["auto_iterations"]["0"]
+        saved = np.load(run_dir / "seed-0" / "labels.npz")
+        labels = [saved[f"labels_{n}"] for n in range(4) if f"labels_{n}" in saved.files]
+        expected = choose_iterations(labels, StoppingRule(max_iterations=3))
+        assert chosen["iterations"] == expected.iterations and "SB(auto)" in out
+        record = results["records"]["sb-auto"][0]
+        policies = sorted(p.name for p in (run_dir / "seed-0").glob("policy-sb*.msgpack"))
+        if name == "both":
+            wanted = {"policy-sb1.msgpack", f"policy-sb{expected.iterations}.msgpack"}
+            assert set(policies) == wanted
+            if expected.iterations == 1:
+                assert record["last"] == results["records"]["sb1"][0]["last"]
+        else:
+            assert policies == [f"policy-sb{expected.iterations}.msgpack"]
+            # stopped where the rule decided: no labels beyond the chosen N (+ the stall probe)
+            assert len(labels) - 1 <= min(3, expected.iterations + 1)
