@@ -25,12 +25,14 @@ quantiles. That is the paper's method, kept as is.
 Bounded head (``head="bounded"``, issue 18). The free head's outputs are unconstrained, and
 near the goal its top quantiles extrapolate above the greatest feasible return although no
 training target is above it (measured: +16 on the medium point maze, +85 on the large one);
-augmentation then clipped proposals afterwards. The bounded head maps each raw output ``z``
-onto the feasible range itself: ``floor + (ceiling - floor) * sigmoid(z)`` when both ends of
-``[clip_low, clip_high]`` are finite, ``ceiling - softplus(z)`` (or ``floor + softplus(z)``)
-when only one is; the range is applied in normalised units, so de-normalised outputs lie in
-``[clip_low, clip_high]`` up to float rounding. It needs the range: ``run_superb`` sets it
-from the labels' feasible range when ``clip_targets`` is on.
+augmentation then clipped proposals afterwards. The bounded head keeps every output inside
+``[clip_low, clip_high]`` itself: a smooth minimum with the ceiling (the output follows the raw
+value until about ``1 / SOFT_CEILING_SHARPNESS`` normalised units below it), and the floor as a
+straight-through clip. ``head="sigmoid"`` maps onto the range with
+``floor + (ceiling - floor) * sigmoid(z)``; measured on the point maze it stops propagation
+(the label mean did not move in 4 iterations, experiments/README.md), so it is kept only to
+reproduce that. Both need the range: ``run_superb`` sets it from the labels' feasible range
+when ``clip_targets`` is on.
 
 Quantile order. The outputs of one member are not constrained to be ascending (QR outputs can
 cross); :func:`predict_quantiles` returns them raw and :func:`aggregate_top_k` sorts them.
@@ -82,7 +84,7 @@ __all__ = [
 ]
 
 AGGREGATES: tuple[str, ...] = ("mean", "min")
-HEADS: tuple[str, ...] = ("free", "bounded")
+HEADS: tuple[str, ...] = ("free", "bounded", "sigmoid")
 CHECKPOINT_KIND = "superb-qrn-v1"
 
 Params = tuple[dict[str, jax.Array], ...]
@@ -193,29 +195,45 @@ def normalised_bounds(config: QRNConfig, mean: Any, std: Any) -> jax.Array:
     return jnp.asarray([low, high], dtype=jnp.float32)
 
 
+# How sharply the bounded head bends at the ceiling: within about 1/SHARPNESS normalised units
+SOFT_CEILING_SHARPNESS = 4.0
+
+
 def head_mode(config: QRNConfig) -> str:
-    """How outputs are bounded: ``free``, ``sigmoid`` (both ends), ``below`` (a ceiling only)
-    or ``above`` (a floor only)."""
+    """How outputs are bounded: ``free``, ``bounded`` or ``sigmoid`` (module docstring)."""
     if config.head == "free":
         return "free"
-    low, high = config.clip_low is not None, config.clip_high is not None
-    if not (low or high):
+    if config.clip_low is None and config.clip_high is None:
         raise SuperbError(
-            "QRNConfig.head='bounded' needs the feasible return range (clip_low and/or "
+            f"QRNConfig.head='{config.head}' needs the feasible return range (clip_low and/or "
             "clip_high; labels.clip_targets=true sets it from the rewards and gamma)"
         )
-    return "sigmoid" if low and high else ("below" if high else "above")
+    if config.head == "sigmoid" and (config.clip_low is None or config.clip_high is None):
+        raise SuperbError("QRNConfig.head='sigmoid' needs both clip_low and clip_high")
+    return config.head
+
+
+def _soft_min(x: jax.Array, high: jax.Array) -> jax.Array:
+    """``min(x, high)`` bent smoothly: ``high - softplus(b (high - x)) / b``, < high always."""
+    b = SOFT_CEILING_SHARPNESS
+    return high - jax.nn.softplus(b * (high - x)) / b
 
 
 def apply_head(raw: jax.Array, bounds: jax.Array, mode: str) -> jax.Array:
-    """Map raw network outputs onto the range ``bounds = [low, high]`` (normalised units)."""
+    """Map raw network outputs into ``bounds = [low, high]`` (normalised units, +-inf open).
+
+    ``bounded``: a smooth minimum with the ceiling (the output follows ``raw`` well below it,
+    so propagation is as with the free head), then the floor as a straight-through clip
+    (exact in the forward pass, identity gradient: a quantile pushed below the floor still
+    learns). ``sigmoid``: ``low + (high - low) * sigmoid(raw)``.
+    """
     if mode == "free":
         return raw
+    low, high = bounds[0], bounds[1]
     if mode == "sigmoid":
-        return bounds[0] + (bounds[1] - bounds[0]) * jax.nn.sigmoid(raw)
-    if mode == "below":
-        return bounds[1] - jax.nn.softplus(raw)
-    return bounds[0] + jax.nn.softplus(raw)
+        return low + (high - low) * jax.nn.sigmoid(raw)
+    capped = jnp.where(jnp.isfinite(high), _soft_min(raw, high), raw)
+    return capped + jax.lax.stop_gradient(jnp.maximum(capped, low) - capped)
 
 
 # ----------------------------------------------------------------------------- loss
