@@ -41,7 +41,7 @@ class StoppingRule:
 
     max_iterations: int = 4
     margin: float = 0.05
-    target: float = 0.6
+    target: float = 0.55
     min_gain: float = 0.01
 
     def __post_init__(self) -> None:

@@ -99,7 +99,7 @@ class AugmentConfig:
     # --iterations auto (superb.core.stopping): stop at the first N whose reach (the fraction of
     # steps raised above their Monte-Carlo label by auto_margin of its range) is auto_target,
     # or when an iteration raises fewer than auto_min_gain more steps
-    auto_target: float = 0.6
+    auto_target: float = 0.55
     auto_margin: float = 0.05
     auto_min_gain: float = 0.01
 
