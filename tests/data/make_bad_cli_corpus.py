@@ -105,6 +105,22 @@ def main() -> None:
         (run("--seeds", "0"), "--seeds '0' names no seed"),
         (run("--seeds", "5:2"), "--seeds '5:2' names no seed"),
         (run("--methods", "superb-keep-originals"), "unknown method 'superb-keep-originals'"),
+        (run("--iterations", "auto:0"), "--iterations auto:M needs M in 1..99, got 0"),
+        (run("--iterations", "2,auto:x"), "'auto:M' needs an integer M"),
+        (run("--set", "augment.auto_target=2"), "augment.auto_*: StoppingRule.target"),
+        (
+            run(
+                "--dataset",
+                "pointmaze-medium-stitch-singletask",
+                "--data-size",
+                "2000",
+                "--set",
+                "qrn.head=sigmoid",
+                "--set",
+                "labels.clip_targets=false",
+            ),
+            "qrn.head=sigmoid: QRNConfig.head='sigmoid' needs the feasible return range",
+        ),  # fmt: skip
     ]
     expected = [{"args": args, "message": message} for args, message in cases]
     (BAD / "EXPECTED.json").write_text(json.dumps(expected, indent=1) + "\n")

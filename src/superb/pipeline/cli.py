@@ -486,6 +486,8 @@ def parse_iterations(text: str) -> tuple[tuple[int, ...], int]:
                     f"--iterations: 'auto:M' needs an integer M (the most iterations), "
                     f"got '{token}'"
                 ) from None
+            if not 1 <= auto <= 99:
+                raise SuperbError(f"--iterations auto:M needs M in 1..99, got {auto}")
             continue
         try:
             fixed.append(int(token))

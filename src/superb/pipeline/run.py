@@ -27,14 +27,17 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from superb.common import jsonio
 from superb.common.atomic import write_text
 from superb.core.augment import SuperbResult
 from superb.core.stopping import choose_iterations
+from superb.errors import SuperbError
 from superb.pipeline.columns import AUTO_KEY, Column
 from superb.pipeline.config import SuperbConfig
 from superb.pipeline.metrics import MetricsLog
@@ -73,8 +76,28 @@ def prepare_inputs(plan: RunPlan, config: SuperbConfig, *, progress: bool = True
         plan.dataset, size=plan.data_size, seed=plan.data_seed, progress=progress
     )
     setup = resolve_labels(config, spec, data)
+    _check_head(config, setup)
     truth = task_true_values(data, spec, setup.gamma) if spec is not None else None
     return Inputs(data, spec, setup, truth)
+
+
+def _check_head(config: SuperbConfig, setup: Any) -> None:
+    """A bounded return-model head needs the range the run will clip to: refused up front."""
+    from superb.core.qrn import head_mode
+
+    if config.qrn.head == "free":
+        return
+    finite = [v if np.isfinite(v) else None for v in (setup.floor, setup.ceiling)]
+    if not config.labels.clip_targets:
+        finite = [None, None]
+    try:
+        head_mode(replace(config.qrn, clip_low=finite[0], clip_high=finite[1]))
+    except SuperbError as error:
+        raise SuperbError(
+            f"qrn.head={config.qrn.head}: {error}; this run has labels.clip_targets="
+            f"{str(config.labels.clip_targets).lower()} and returns in "
+            f"[{setup.floor:g}, {setup.ceiling:g}]"
+        ) from None
 
 
 def _label_runs(ctx: Context, seed: int, cols: list[Column]) -> dict[str, SuperbResult]:
