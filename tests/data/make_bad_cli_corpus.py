@@ -120,7 +120,7 @@ def main() -> None:
                 "labels.clip_targets=false",
             ),
             "qrn.head=sigmoid: QRNConfig.head='sigmoid' needs the feasible return range",
-        ),  # fmt: skip
+        ),
     ]
     expected = [{"args": args, "message": message} for args, message in cases]
     (BAD / "EXPECTED.json").write_text(json.dumps(expected, indent=1) + "\n")
