@@ -1,0 +1,117 @@
+"""SAC against independent oracles: the tanh-Gaussian density (change of variables, and it
+integrates to 1), the soft Bellman target on a hand-computed batch, a one-step task whose
+soft-optimal policy is known in closed form, the temperature's direction, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from superb.agents.sac import (
+    SACConfig,
+    act,
+    create,
+    soft_bellman_target,
+    tanh_gaussian_log_prob,
+    train_offline,
+    update,
+)
+from superb.errors import SuperbError
+
+
+def test_tanh_gaussian_density_is_the_change_of_variables_and_integrates_to_one() -> None:
+    mean, log_std = np.array([0.3, -1.2]), np.array([-0.5, 0.4])
+    u = np.array([[0.1, 2.0], [-3.0, 0.5]])
+    ours = np.asarray(tanh_gaussian_log_prob(jnp.asarray(mean), jnp.asarray(log_std), u))
+    std = np.exp(log_std)
+    normal = -0.5 * ((u - mean) / std) ** 2 - np.log(std) - 0.5 * math.log(2 * math.pi)
+    reference = (normal - np.log(1.0 - np.tanh(u) ** 2)).sum(axis=1)
+    np.testing.assert_allclose(ours, reference, rtol=1e-5)
+    # 1-D: the density of a = tanh(u) over (-1, 1) integrates to 1
+    a = np.linspace(-1 + 1e-6, 1 - 1e-6, 200_001)
+    pre = np.arctanh(a)[:, None]
+    density = np.exp(np.asarray(tanh_gaussian_log_prob(jnp.array([0.4]), jnp.array([0.2]), pre)))
+    assert np.trapezoid(density, a) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_soft_bellman_target_on_a_hand_computed_batch() -> None:
+    rewards = jnp.array([1.0, -0.5, 2.0])
+    masks = jnp.array([1.0, 0.0, 1.0])
+    next_q = jnp.array([[3.0, 10.0, -1.0], [2.0, 12.0, 0.5]])  # min: 2, 10, -1
+    log_probs = jnp.array([-1.0, 5.0, 0.5])
+    y = soft_bellman_target(rewards, masks, next_q, log_probs, alpha=0.2, discount=0.9)
+    # 1 + 0.9 (2 + 0.2); -0.5 (terminal); 2 + 0.9 (-1 - 0.1)
+    np.testing.assert_allclose(np.asarray(y), [2.98, -0.5, 1.01], rtol=1e-6)
+
+
+def bandit(n: int, seed: int) -> dict[str, np.ndarray]:
+    """One-step episodes: s ~ U(-1, 1), a ~ U(-1, 1), r = -(a - s/2)^2, terminal."""
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(-1, 1, (n, 1))
+    a = rng.uniform(-1, 1, (n, 1))
+    return {
+        "observations": s,
+        "actions": a,
+        "rewards": -((a - 0.5 * s) ** 2)[:, 0],
+        "masks": np.zeros(n),
+        "next_observations": s,
+    }
+
+
+def test_one_step_task_reaches_the_closed_form_soft_optimum() -> None:
+    """With a fixed temperature alpha, the soft-optimal policy of r = -(a - s/2)^2 is
+    N(s/2, alpha/2) (Boltzmann in a quadratic); the critic must learn r itself."""
+    alpha = 0.02
+    config = SACConfig(
+        hidden=(64, 64),
+        learning_rate=1e-3,
+        batch_size=128,
+        init_temperature=alpha,
+        learn_temperature=False,
+    )
+    state = create(config, obs_dim=1, act_dim=1, seed=0)
+    state, history = train_offline(state, bandit(4096, 0), config, updates=4000, seed=0)
+    s = np.linspace(-0.9, 0.9, 7)[:, None]
+    np.testing.assert_allclose(act(state, s, config)[:, 0], 0.5 * s[:, 0], atol=0.05)
+    from superb.agents.sac import _actor, _critic
+
+    grid_a = np.array([[-0.8], [0.0], [0.6]])
+    q = _critic(config).apply(state.critic, jnp.asarray([[0.4]] * 3), jnp.asarray(grid_a))
+    np.testing.assert_allclose(
+        np.asarray(q), np.tile(-((grid_a[:, 0] - 0.2) ** 2), (2, 1)), atol=0.06
+    )
+    _, log_std = _actor(config, 1).apply(state.actor, jnp.zeros((1, 1)))
+    assert float(jnp.exp(log_std[0, 0])) == pytest.approx(math.sqrt(alpha / 2), rel=0.2)
+    assert history[-1]["critic_loss"] < history[0]["critic_loss"]
+
+
+@pytest.mark.parametrize(("scale", "direction"), [(5.0, -1), (-5.0, 1)])
+def test_temperature_moves_towards_the_target_entropy(scale: float, direction: int) -> None:
+    """Entropy above the target (target -5|A|) lowers alpha; below it (+5|A|) raises it."""
+    config = SACConfig(hidden=(16,), target_entropy_scale=scale, learning_rate=1e-2)
+    state = create(config, obs_dim=1, act_dim=2, seed=1)
+    data = bandit(256, 1)
+    batch = {k: jnp.asarray(v[:64], jnp.float32) for k, v in data.items()}
+    batch["actions"] = jnp.concatenate([batch["actions"], batch["actions"]], axis=1)
+    new, info = update(state, batch, config)
+    assert np.sign(float(new.log_alpha - state.log_alpha)) == direction
+    assert float(info["alpha"]) == pytest.approx(1.0)
+
+
+def test_same_seed_same_parameters_and_bad_configs() -> None:
+    config = SACConfig(hidden=(16,), batch_size=32)
+    data = bandit(200, 2)
+    runs = [
+        train_offline(create(config, 1, 1, seed=3), data, config, updates=50, seed=4)[0]
+        for _ in range(2)
+    ]
+    for a, b in zip(jax.tree.leaves(runs[0].actor), jax.tree.leaves(runs[1].actor), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(SuperbError, match="discount"):
+        SACConfig(discount=1.5)
+    with pytest.raises(SuperbError, match="lack"):
+        train_offline(runs[0], {"rewards": np.zeros(3)}, config, updates=1, seed=0)
