@@ -115,3 +115,58 @@ def test_same_seed_same_parameters_and_bad_configs() -> None:
         SACConfig(discount=1.5)
     with pytest.raises(SuperbError, match="lack"):
         train_offline(runs[0], {"rewards": np.zeros(3)}, config, updates=1, seed=0)
+
+
+# ----------------------------------------------------------------------------- the ant's task
+def test_ant_direction_task_is_seeded_and_rewards_projected_displacement() -> None:
+    from superb.envs.ant_xy import RESAMPLE_INTERVAL, AntDirectionEnv
+
+    runs = []
+    for _ in range(2):
+        env = AntDirectionEnv(seed=3)
+        obs = [env.reset()]
+        rng = np.random.default_rng(0)
+        for _ in range(RESAMPLE_INTERVAL + 1):
+            before = env.physics.qpos[:2].copy()
+            direction = env.direction.copy()
+            o, reward, terminated, _, info = env.step(rng.uniform(-1, 1, env.action_dim))
+            assert reward == pytest.approx(float((info["xy"] - before) @ direction))
+            obs.append(o)
+            if terminated:
+                break
+        runs.append(np.array(obs))
+        env.close()
+    np.testing.assert_array_equal(runs[0], runs[1])
+    # the direction is the last two inputs, a unit vector, re-drawn after 100 steps
+    assert runs[0].shape[1] == 29
+    np.testing.assert_allclose(np.linalg.norm(runs[0][:, -2:], axis=1), 1.0, rtol=1e-6)
+    assert not np.allclose(runs[0][1, -2:], runs[0][-1, -2:])
+
+
+def test_controller_training_resumes_exactly(tmp_path, monkeypatch) -> None:
+    """A run killed after a checkpoint and continued ends with the uninterrupted run's actor."""
+    import superb.pipeline.controller as controller
+    from superb.common.checkpoint import load_checkpoint
+
+    plan = controller.ControllerPlan(
+        steps=900, seed_steps=300, chunk=150, checkpoint_every=300, eval_every=900, eval_steps=5
+    )
+    config = SACConfig(hidden=(16,), batch_size=32)
+    whole = controller.train_controller(tmp_path / "a", plan, config, progress=False)
+    assert whole["updates"] == 600 and len(whole["direction_following"]["speeds"]) == 8
+    save = controller._save
+
+    def killed_after_600(out, run, state, env):
+        save(out, run, state, env)
+        if run["step"] == 600:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(controller, "_save", killed_after_600)
+    with pytest.raises(KeyboardInterrupt):
+        controller.train_controller(tmp_path / "b", plan, config, progress=False)
+    monkeypatch.setattr(controller, "_save", save)
+    controller.train_controller(tmp_path / "b", plan, config, progress=False)
+    a, _ = load_checkpoint(tmp_path / "a" / "controller.msgpack")
+    b, _ = load_checkpoint(tmp_path / "b" / "controller.msgpack")
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(x, y)

@@ -300,14 +300,21 @@ def train_offline(
     seed: int,
     *,
     chunk: int = 1000,
+    size: int | None = None,
 ) -> tuple[TrainState, list[dict[str, float]]]:
     """``updates`` SAC updates on minibatches drawn uniformly (with replacement) from
     ``transitions`` (the :data:`_BATCH_KEYS` arrays, leading axis = transition), ``chunk``
-    updates per jitted scan; the per-chunk mean diagnostics."""
+    updates per jitted scan; the per-chunk mean diagnostics.
+
+    ``size`` uses only the first ``size`` transitions: a replay buffer passed at its full
+    capacity keeps one array shape, so the scan compiles once while the buffer fills.
+    """
     missing = [k for k in _BATCH_KEYS if k not in transitions]
     if missing:
         raise SuperbError(f"transitions lack {', '.join(missing)}")
-    n = len(transitions["rewards"])
+    n = len(transitions["rewards"]) if size is None else int(size)
+    if not 0 < n <= len(transitions["rewards"]):
+        raise SuperbError(f"train_offline needs 1..{len(transitions['rewards'])} transitions")
     data = {k: jnp.asarray(transitions[k], jnp.float32) for k in _BATCH_KEYS}
     rng = np.random.default_rng(seed)
     history = []

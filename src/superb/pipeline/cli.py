@@ -457,6 +457,42 @@ def data_convert(
     )
 
 
+@data_app.command("train-controller")
+def data_train_controller(
+    body: Annotated[str, typer.Argument(help="Which controller: ant.")],
+    out: Annotated[Path, typer.Option(help="Output folder (continues a run found there).")] = Path(
+        "runs/controller-ant"
+    ),
+    steps: Annotated[int, typer.Option(help="Environment steps (OGBench: 400k).")] = 400_000,
+    seed: Annotated[int, typer.Option(help="Seed of the SAC run.")] = 0,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+) -> None:
+    """Train a low-level controller with SAC on its direction-following task (OGBench's
+    procedure); writes controller.msgpack and manifest.json, checkpoints as it goes."""
+    import sys
+
+    from superb.pipeline.controller import ControllerPlan, train_controller
+
+    if body != "ant":
+        raise SuperbError(f"unknown controller '{body}' (choose from: ant)")
+    plan = ControllerPlan(
+        steps=steps,
+        seed_steps=min(10_000, steps),
+        checkpoint_every=min(20_000, steps),
+        eval_every=min(50_000, steps),
+        seed=seed,
+    )
+    command = "superb " + " ".join(sys.argv[1:]) if sys.argv else ""
+    manifest = train_controller(out, plan, command=command, progress=not quiet)
+    speed = manifest["direction_following"]
+    typer.echo(
+        f"{out / 'controller.msgpack'}: {manifest['environment_steps']:,} steps in "
+        f"{manifest['wall_seconds']:.0f} s; speed along 8 directions: mean "
+        f"{speed['mean_speed']:.2f}, least {speed['min_speed']:.2f}; upright "
+        f"{sum(speed['upright'])}/{len(speed['upright'])}"
+    )
+
+
 # ------------------------------------------------------------------------ the main job
 DEMO_DATASET = "pointmaze-medium-stitch-singletask"
 DEFAULT_METHODS = "bc,rvs,superb"
