@@ -170,3 +170,54 @@ def test_controller_training_resumes_exactly(tmp_path, monkeypatch) -> None:
     b, _ = load_checkpoint(tmp_path / "b" / "controller.msgpack")
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+# ----------------------------------------------------------------------------- collection
+def test_numpy_controller_equals_the_jax_actor(tmp_path) -> None:
+    from superb.data.generators.controller import Controller
+    from superb.pipeline.controller import save_controller
+
+    config = SACConfig(hidden=(32, 16))
+    state = create(config, obs_dim=29, act_dim=8, seed=5)
+    save_controller(tmp_path / "c.msgpack", state, config)
+    inputs = np.random.default_rng(0).normal(size=(50, 29)).astype(np.float32)
+    ours = Controller(tmp_path / "c.msgpack")(inputs)
+    np.testing.assert_allclose(ours, act(state, inputs, config), atol=1e-5)
+    assert ours.shape == (50, 8)
+
+
+def test_antmaze_collection_follows_the_controller_plus_noise(tmp_path) -> None:
+    """OGBench's procedure with the ant: shapes of its antmaze files; with a controller whose
+    output layer is zero the actions are the clipped N(0, 0.2) noise alone; deterministic."""
+    from superb.data.generators.pointmaze import ANT_ACTION_NOISE, generate_locomaze
+    from superb.pipeline.controller import save_controller
+
+    config = SACConfig(hidden=(8,))
+    state = create(config, obs_dim=29, act_dim=8, seed=0)
+    actor = jax.tree.map(np.asarray, state.actor)
+    last = actor["params"]["MLP_0"]["Dense_1"]
+    last["kernel"] = np.zeros_like(last["kernel"])
+    last["bias"] = np.zeros_like(last["bias"])
+    save_controller(tmp_path / "zero.msgpack", state.replace(actor=actor), config)
+    runs = [
+        generate_locomaze(
+            "ant",
+            "medium",
+            "stitch",
+            40,
+            seed=2,
+            progress=False,
+            max_episode_steps=21,
+            noise=ANT_ACTION_NOISE,
+            controller_path=str(tmp_path / "zero.msgpack"),
+        )
+        for _ in range(2)
+    ]
+    data = runs[0]
+    assert data["observations"].shape == (42, 29) and data["actions"].shape == (42, 8)
+    assert data["qpos"].shape == (42, 15) and data["qvel"].shape == (42, 14)
+    np.testing.assert_allclose(data["qpos"], data["observations"][:, :15], atol=1e-6)
+    assert data["terminals"].sum() == 2
+    assert np.std(data["actions"]) == pytest.approx(ANT_ACTION_NOISE, rel=0.15)
+    for key in data:
+        np.testing.assert_array_equal(runs[0][key], runs[1][key])

@@ -40,13 +40,13 @@ from superb.agents import sac
 from superb.common.atomic import atomic_path, write_text
 from superb.common.checkpoint import load_kind, save_checkpoint
 from superb.common.checks import is_int
+from superb.data.generators.controller import CONTROLLER_KIND
 from superb.envs.ant_xy import CONTROLLER_INPUT_DIM, AntDirectionEnv
 from superb.errors import SuperbError
 
-__all__ = ["ControllerPlan", "direction_speeds", "train_controller"]
+__all__ = ["ControllerPlan", "direction_speeds", "save_controller", "train_controller"]
 
 CHECKPOINT_KIND = "superb-sac-online-v1"
-CONTROLLER_KIND = "superb-ant-controller-v1"
 EVAL_DIRECTIONS = 8
 
 
@@ -173,6 +173,15 @@ def _restore(
     }, state
 
 
+def save_controller(path: Path, state: sac.TrainState, config: sac.SACConfig) -> None:
+    """The actor alone, as :class:`superb.data.generators.controller.Controller` reads it."""
+    save_checkpoint(
+        path,
+        {"actor": state.actor},
+        {"kind": CONTROLLER_KIND, "config": config.to_json(), "obs_dim": state.obs_dim},
+    )
+
+
 # ---------------------------------------------------------------------------- training
 def _empty_buffer(capacity: int, act_dim: int) -> dict[str, np.ndarray]:
     obs = (capacity, CONTROLLER_INPUT_DIM)
@@ -267,11 +276,7 @@ def train_controller(
         bar.close()
     wall = previous_wall + time.perf_counter() - start
     measured = direction_speeds(state, config, plan.eval_steps, seed=20_000 + plan.seed)
-    save_checkpoint(
-        out / "controller.msgpack",
-        {"actor": state.actor},
-        {"kind": CONTROLLER_KIND, "config": config.to_json(), "obs_dim": CONTROLLER_INPUT_DIM},
-    )
+    save_controller(out / "controller.msgpack", state, config)
     manifest = {
         "command": command,
         "seed": plan.seed,

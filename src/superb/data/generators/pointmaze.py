@@ -59,6 +59,8 @@ from superb.data.generators.maze_env import discard_maze_xml, seed_position_nois
 
 __all__ = [
     "ACTION_NOISE",
+    "ANT_ACTION_NOISE",
+    "BODIES",
     "GOAL_STEPS",
     "KINDS",
     "MAZES",
@@ -67,6 +69,7 @@ __all__ = [
     "cells_at_distance",
     "default_max_episode_steps",
     "episodes_needed",
+    "generate_locomaze",
     "generate_pointmaze",
     "make_pointmaze_env",
     "maze_cells",
@@ -76,6 +79,7 @@ __all__ = [
 MAZES = ("medium", "large", "giant")
 KINDS = ("stitch", "navigate")
 ACTION_NOISE = 0.5  # OGBench commands.sh: --noise=0.5 for every pointmaze dataset
+ANT_ACTION_NOISE = 0.2  # and 0.2 for every antmaze dataset
 GOAL_STEPS = 4  # stitch: the goal is this many BFS steps from the start cell
 
 # OGBench's neighbour order (up, left, down, right in (i, j)); the oracle's tie-breaking
@@ -237,26 +241,60 @@ def episodes_needed(num_transitions: int, max_episode_steps: int) -> int:
     return -(-num_transitions // (max_episode_steps - 1))
 
 
-def make_pointmaze_env(maze: str, max_episode_steps: int) -> Any:
-    """OGBench's ``pointmaze-{maze}-v0`` as its data script makes it (no termination at goal)."""
+def make_pointmaze_env(maze: str, max_episode_steps: int, body: str = "point") -> Any:
+    """OGBench's ``{body}maze-{maze}-v0`` as its data script makes it (no termination at goal)."""
     import gymnasium
-    import ogbench  # noqa: F401  (registers the pointmaze envs)
+    import ogbench  # noqa: F401  (registers the maze envs)
 
     require_choice("maze", maze, MAZES)
+    require_choice("body", body, BODIES)
     env = gymnasium.make(
-        f"pointmaze-{maze}-v0", terminate_at_goal=False, max_episode_steps=max_episode_steps
+        f"{body}maze-{maze}-v0", terminate_at_goal=False, max_episode_steps=max_episode_steps
     )
     return discard_maze_xml(env)
+
+
+BODIES = ("point", "ant")
+
+
+def _point_steer(observation: np.ndarray, direction: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """The point's action: the unit direction to the subgoal plus noise, clipped."""
+    return np.clip(direction + noise, -1.0, 1.0)
+
+
+class _ControllerSteer:
+    """A legged body's action: its controller's action for (observation without xy,
+    direction), plus noise, clipped (OGBench's collection with a trained low-level policy)."""
+
+    def __init__(self, controller_path: str | None) -> None:
+        from superb.data.generators.controller import SHIPPED_ANT_CONTROLLER, Controller
+
+        self.controller = Controller(controller_path or SHIPPED_ANT_CONTROLLER)
+
+    def __call__(
+        self, observation: np.ndarray, direction: np.ndarray, noise: np.ndarray
+    ) -> np.ndarray:
+        inputs = np.concatenate([observation[2:], direction])
+        return np.clip(self.controller(inputs) + noise, -1.0, 1.0)
 
 
 class _Collector:
     """One env plus the cached oracle; generates episodes from given generators."""
 
-    def __init__(self, maze: str, kind: str, max_episode_steps: int, noise: float) -> None:
+    def __init__(
+        self,
+        maze: str,
+        kind: str,
+        max_episode_steps: int,
+        noise: float,
+        body: str = "point",
+        controller_path: str | None = None,
+    ) -> None:
         self.kind = kind
         self.steps = max_episode_steps
         self.noise = noise
-        self.env = make_pointmaze_env(maze, max_episode_steps)
+        self.steer = _point_steer if body == "point" else _ControllerSteer(controller_path)
+        self.env = make_pointmaze_env(maze, max_episode_steps, body)
         noise_ = seed_position_noise(self.env, 0)
         assert noise_ is not None, "OGBench point mazes have start/goal noise"
         self.position_noise = noise_
@@ -279,8 +317,16 @@ class _Collector:
             seed=int(rng.integers(2**31)),
             options={"task_info": {"init_ij": init_ij, "goal_ij": goal_ij}},
         )
-        noise = rng.normal(0.0, self.noise, size=(steps, 2))
-        out = {key: np.zeros((steps, 2), np.float32) for key in _KEYS if key != "terminals"}
+        action_dim = int(env.action_space.shape[0])
+        noise = rng.normal(0.0, self.noise, size=(steps, action_dim))
+        widths = {
+            "observations": len(ob),
+            "actions": action_dim,
+            "qpos": len(unwrapped.data.qpos),
+            "qvel": len(unwrapped.data.qvel),
+            "goal_xy": 2,
+        }
+        out = {key: np.zeros((steps, width), np.float32) for key, width in widths.items()}
         terminals = np.zeros(steps, dtype=bool)
         goal_xy = np.asarray(unwrapped.cur_goal_xy, dtype=np.float64)
         table = self.oracle.table(self.oracle.xy_to_ij(goal_xy))
@@ -294,7 +340,7 @@ class _Collector:
                 subgoal = self.oracle(xy, goal_xy)
             direction = subgoal - xy
             direction = direction / (np.linalg.norm(direction) + 1e-6)
-            action = np.clip(direction + noise[t], -1.0, 1.0)
+            action = self.steer(ob, direction, noise[t])
             next_ob, _, terminated, truncated, info = env.step(action)
             done = bool(terminated or truncated)
             out["observations"][t] = ob
@@ -322,15 +368,14 @@ class _Collector:
 
 # ----------------------------------------------------------------------------- workers
 
-_WORKER: dict[tuple[str, str, int, float], _Collector] = {}
+_WORKER: dict[tuple[Any, ...], _Collector] = {}
 
 
 def _worker_chunk(
-    maze: str, kind: str, steps: int, noise: float, rngs: list[np.random.Generator]
+    key: tuple[Any, ...], rngs: list[np.random.Generator]
 ) -> list[dict[str, np.ndarray]]:
-    key = (maze, kind, steps, noise)
     if key not in _WORKER:
-        _WORKER[key] = _Collector(maze, kind, steps, noise)
+        _WORKER[key] = _Collector(*key)
     return [_WORKER[key].episode(rng) for rng in rngs]
 
 
@@ -372,6 +417,36 @@ def generate_pointmaze(
         workers: processes stepping env copies in parallel (each with its own env; the output is
             identical for any number of workers).
     """
+    return generate_locomaze(
+        "point",
+        maze,
+        kind,
+        num_transitions,
+        seed,
+        progress=progress,
+        noise=noise,
+        max_episode_steps=max_episode_steps,
+        workers=workers,
+    )
+
+
+def generate_locomaze(
+    body: str,
+    maze: str,
+    kind: str,
+    num_transitions: int,
+    seed: int,
+    *,
+    progress: bool = True,
+    noise: float = ACTION_NOISE,
+    max_episode_steps: int | None = None,
+    workers: int = 1,
+    controller_path: str | None = None,
+) -> dict[str, np.ndarray]:
+    """:func:`generate_pointmaze` for any OGBench maze body: ``point`` (the action is the
+    direction to the oracle's subgoal plus noise) or ``ant`` (the controller's action for that
+    direction plus noise; ``controller_path`` defaults to the shipped controller)."""
+    body = require_choice("body", body, BODIES)
     maze = require_choice("maze", maze, MAZES)
     kind = require_choice("kind", kind, KINDS)
     num_transitions = require_int("num_transitions", num_transitions, 1)
@@ -381,16 +456,19 @@ def generate_pointmaze(
     if max_episode_steps is None:
         max_episode_steps = default_max_episode_steps(maze, kind)
     steps = require_int("max_episode_steps", max_episode_steps, 2)
+    key = (maze, kind, steps, noise, body, controller_path)
 
     from tqdm.auto import tqdm
 
     num_episodes = episodes_needed(num_transitions, steps)
     rngs = np.random.default_rng(seed).spawn(num_episodes)
-    bar = tqdm(total=num_episodes, desc=f"pointmaze-{maze}-{kind}", unit="ep", disable=not progress)
+    bar = tqdm(
+        total=num_episodes, desc=f"{body}maze-{maze}-{kind}", unit="ep", disable=not progress
+    )
     episodes: list[dict[str, np.ndarray]] = []
     try:
         if workers == 1:
-            collector = _Collector(maze, kind, steps, noise)
+            collector = _Collector(*key)
             try:
                 for rng in rngs:
                     episodes.append(collector.episode(rng))
@@ -401,10 +479,7 @@ def generate_pointmaze(
             chunk = max(1, min(50, num_episodes // (4 * workers)))
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-                futures = [
-                    pool.submit(_worker_chunk, maze, kind, steps, noise, part)
-                    for part in _chunks(rngs, chunk)
-                ]
+                futures = [pool.submit(_worker_chunk, key, part) for part in _chunks(rngs, chunk)]
                 for future in futures:
                     part = future.result()
                     episodes.extend(part)

@@ -1,0 +1,62 @@
+"""A trained low-level controller, run in numpy for data collection.
+
+The ant's controller is trained with SAC (``superb data train-controller ant``,
+:mod:`superb.pipeline.controller`) and saved as its actor's parameters; collecting AntMaze data
+only needs the actor's deterministic action ``tanh(mean)``, which is a three-layer ReLU MLP.
+Running it in numpy keeps the data generators free of the learning code and of JAX.
+
+The shipped controller is ``assets/ant-controller.msgpack`` beside this module, with its
+manifest ``assets/ant-controller.json`` (command, seed, steps, wall time, measured
+direction-following).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from superb.common.checkpoint import load_kind
+from superb.errors import DataError
+
+__all__ = ["CONTROLLER_KIND", "SHIPPED_ANT_CONTROLLER", "Controller", "shipped_manifest"]
+
+CONTROLLER_KIND = "superb-ant-controller-v1"
+ASSETS = Path(__file__).resolve().parent / "assets"
+SHIPPED_ANT_CONTROLLER = ASSETS / "ant-controller.msgpack"
+
+
+class Controller:
+    """``controller(inputs)``: deterministic actions ``(..., act_dim)`` in [-1, 1] for inputs
+    ``(..., obs_dim)`` (for the ant: the maze observation without xy, then a unit direction)."""
+
+    def __init__(self, path: str | os.PathLike[str] = SHIPPED_ANT_CONTROLLER) -> None:
+        state, meta = load_kind(path, CONTROLLER_KIND)
+        try:
+            mlp = state["actor"]["params"]["MLP_0"]
+            layers = [mlp[f"Dense_{i}"] for i in range(len(mlp))]
+            self.weights = [np.asarray(layer["kernel"], np.float64) for layer in layers]
+            self.biases = [np.asarray(layer["bias"], np.float64) for layer in layers]
+        except (KeyError, TypeError) as error:
+            raise DataError("actor", f"not a controller's actor ({error})", str(path)) from None
+        self.obs_dim = int(self.weights[0].shape[0])
+        self.act_dim = int(self.weights[-1].shape[1]) // 2
+        if int(meta.get("obs_dim", self.obs_dim)) != self.obs_dim:
+            raise DataError("obs_dim", "does not match the actor's input layer", str(path))
+
+    def __call__(self, inputs: Any) -> np.ndarray:
+        x = np.asarray(inputs, np.float64)
+        if x.shape[-1] != self.obs_dim:
+            raise ValueError(f"controller inputs need {self.obs_dim} features, got {x.shape}")
+        for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
+            x = np.maximum(x @ w + b, 0.0)
+        out = x @ self.weights[-1] + self.biases[-1]
+        return np.tanh(out[..., : self.act_dim])
+
+
+def shipped_manifest() -> dict[str, Any]:
+    """The shipped ant controller's manifest."""
+    return json.loads((ASSETS / "ant-controller.json").read_text(encoding="utf-8"))
