@@ -8,6 +8,9 @@ with named groups, and the fields that follow from them. Names this project gene
   ``pointmaze-*-v0`` environments (goal-conditioned data, no rewards), and their single-task
   variants ``...-singletask`` / ``...-singletask-taskK`` (default task 1) with OGBench's
   rewards ``success - 1`` and success states terminal. Scored as success rate in percent.
+* ``antmaze-{medium,large,giant}-{stitch,navigate}[-singletask[-taskK]]``: the same procedure
+  with the ant, steered by this project's SAC controller (shipped in the package, retrained by
+  ``superb data train-controller ant``) towards the oracle's subgoals, action noise 0.2.
 * ``maze2d-{umaze,medium,large}[-dense]``: the D4RL maze2d procedure in gymnasium-robotics'
   PointMaze; D4RL's reference scores.
 * ``{hopper,halfcheetah,walker2d}-random``: a uniform random policy in the MuJoCo v5 envs;
@@ -99,6 +102,12 @@ def _pointmaze_generator(**kwargs: Any) -> dict[str, np.ndarray]:
     return generate_pointmaze(**kwargs)
 
 
+def _antmaze_generator(**kwargs: Any) -> dict[str, np.ndarray]:
+    from superb.data.generators.pointmaze import ANT_ACTION_NOISE, generate_locomaze
+
+    return generate_locomaze("ant", noise=ANT_ACTION_NOISE, **kwargs)
+
+
 def _maze2d_generator(**kwargs: Any) -> dict[str, np.ndarray]:
     from superb.data.generators.maze2d import generate_maze2d
 
@@ -114,6 +123,7 @@ def _locomotion_generator(**kwargs: Any) -> dict[str, np.ndarray]:
 # generator key -> (function, cache file suffix: the layout it writes)
 GENERATORS: dict[str, tuple[Callable[..., dict[str, np.ndarray]], str]] = {
     "pointmaze": (_pointmaze_generator, ".npz"),
+    "antmaze": (_antmaze_generator, ".npz"),
     "maze2d": (_maze2d_generator, ".hdf5"),
     "locomotion": (_locomotion_generator, ".hdf5"),
 }
@@ -128,23 +138,37 @@ MAZE2D_ENV = {
 MAZE2D_SIZE = {"umaze": 1_000_000, "medium": 2_000_000, "large": 4_000_000}
 LOCOMOTION_ENV = {"hopper": "Hopper-v5", "halfcheetah": "HalfCheetah-v5", "walker2d": "Walker2d-v5"}
 POINTMAZE_EPISODE = {"stitch": 201, "navigate": 1001}
+LOCOMAZE_OBSERVATION_DIM = {"point": 2, "ant": 29}
 
 
-def _pointmaze(g: dict[str, str], name: str) -> dict[str, Any]:
+def _locomaze(body: str, g: dict[str, str]) -> dict[str, Any]:
     maze, kind, single = g["maze"], g["kind"], g["single"]
     steps = POINTMAZE_EPISODE[kind] if maze != "giant" or kind == "stitch" else 2001
     task = int(g["task"]) if g["task"] else 1
     env = EnvSpec(
-        f"pointmaze-{maze}-singletask-task{task}-v0", 1000, success_key="success", needs="ogbench"
+        f"{body}maze-{maze}-singletask-task{task}-v0",
+        1000,
+        success_key="success",
+        needs="ogbench",
+        observation_dim=LOCOMAZE_OBSERVATION_DIM[body],
     )
+    how = "" if body == "point" else " (the shipped SAC controller, action noise 0.2)"
     return {
-        "description": f"OGBench-procedure point maze, {kind}, {steps - 1}-step episodes, "
+        "description": f"OGBench-procedure {body} maze{how}, {kind}, {steps - 1}-step episodes, "
         + (f"task {task}" if single else "goal-conditioned (no rewards)"),
         "env": env if single else None,
         "generator_kwargs": {"maze": maze, "kind": kind},
-        "base_name": f"pointmaze-{maze}-{kind}" if single else None,
+        "base_name": f"{body}maze-{maze}-{kind}" if single else None,
         "task": task if single else None,
     }
+
+
+def _pointmaze(g: dict[str, str], name: str) -> dict[str, Any]:
+    return _locomaze("point", g)
+
+
+def _antmaze(g: dict[str, str], name: str) -> dict[str, Any]:
+    return _locomaze("ant", g)
 
 
 def _maze2d(g: dict[str, str], name: str) -> dict[str, Any]:
@@ -303,6 +327,13 @@ FAMILIES: tuple[Family, ...] = (
         # the single-task rewards are already success - 1: no transform
         {"origin": "generated", "generator": "pointmaze", "gamma": 0.997, "score": "success"},
         _pointmaze,
+    ),
+    Family(
+        r"^antmaze-(?P<maze>medium|large|giant)-(?P<kind>stitch|navigate)"
+        r"(?P<single>-singletask(?:-task(?P<task>[1-5]))?)?$",
+        # OGBench's procedure with this project's controller; rewards success - 1 as above
+        {"origin": "generated", "generator": "antmaze", "gamma": 0.997, "score": "success"},
+        _antmaze,
     ),
     Family(
         r"^maze2d-(?P<maze>umaze|medium|large)(?P<dense>-dense)?$",
