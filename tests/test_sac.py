@@ -221,3 +221,35 @@ def test_antmaze_collection_follows_the_controller_plus_noise(tmp_path) -> None:
     assert np.std(data["actions"]) == pytest.approx(ANT_ACTION_NOISE, rel=0.15)
     for key in data:
         np.testing.assert_array_equal(runs[0][key], runs[1][key])
+
+
+# ----------------------------------------------------------------------------- the shipped one
+SHIPPED_MIN_SPEED = 0.8  # units/s along every direction (justified in the manifest's notes)
+
+
+def test_shipped_ant_controller_follows_directions_and_stays_upright() -> None:
+    """The controller inside the package, run in numpy in the real ant, for 8 directions:
+    its speed along each direction and that it never falls (the healthy-z range)."""
+    from superb.data.generators.controller import (
+        SHIPPED_ANT_CONTROLLER,
+        Controller,
+        shipped_manifest,
+    )
+    from superb.envs.ant_xy import AntDirectionEnv
+
+    controller = Controller(SHIPPED_ANT_CONTROLLER)
+    manifest = shipped_manifest()
+    assert manifest["environment_steps"] >= 100_000 and manifest["command"]
+    steps = 200
+    for k in range(8):
+        angle = 2 * np.pi * k / 8
+        direction = np.array([np.cos(angle), np.sin(angle)])
+        env = AntDirectionEnv(seed=100 + k, fixed_direction=direction)
+        obs = env.reset()
+        start = env.physics.qpos[:2].copy()
+        for _ in range(steps):
+            obs, _, terminated, _, _ = env.step(controller(obs))
+            assert not terminated, f"the ant fell in direction {k}"
+        speed = (env.physics.qpos[:2] - start) @ direction / (steps * env._env.unwrapped.dt)
+        env.close()
+        assert speed > SHIPPED_MIN_SPEED, f"direction {k}: {speed:.2f} units/s"
