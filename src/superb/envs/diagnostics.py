@@ -109,17 +109,18 @@ def calibration(
 
 def task_true_values(
     data: Any, spec: Any, gamma: float
-) -> tuple[np.ndarray, np.ndarray, float] | None:
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
     """For a single-task OGBench maze: the true value of every dataset state, the task's start
-    position and its true value; None for other datasets. The maximum speed is the data's
-    largest step."""
+    position, its true value and a start observation (the env's reset observation with its xy
+    at the start position: for the point maze the position itself); None for other datasets.
+    The maximum speed is the data's largest step."""
     from superb.envs import make
 
     if getattr(spec, "task", None) is None or getattr(spec, "env", None) is None:
         return None
     env = make.make_env(spec)
     try:
-        env.reset(seed=0)
+        first, _ = env.reset(seed=0)
         maze = env.unwrapped
         xy = np.asarray(data.observations, dtype=np.float64)[:, :2]
         step_lengths = np.linalg.norm(data.successor_observations()[:, :2] - xy, axis=1)
@@ -137,4 +138,6 @@ def task_true_values(
         )
     finally:
         env.close()
-    return values[:-1], start, float(values[-1])
+    start_observation = np.asarray(first, dtype=np.float64).copy()
+    start_observation[:2] = start
+    return values[:-1], start, float(values[-1]), start_observation

@@ -63,7 +63,7 @@ class Inputs:
     data: Any  # Trajectories
     spec: Any  # DatasetSpec | None
     setup: Any  # LabelSetup
-    truth: Any  # (true values, start xy, true start value) for single-task mazes, else None
+    truth: Any  # (true values, start xy, true start value, start observation) or None
 
 
 def prepare_inputs(plan: RunPlan, config: SuperbConfig, *, progress: bool = True) -> Inputs:

@@ -54,7 +54,7 @@ class Context:
     setup: LabelSetup
     progress: bool
     metrics: MetricsLog
-    truth: Any = None  # (true values, start xy, true start value) for single-task mazes
+    truth: Any = None  # (true values, start xy, true start value, start observation): mazes
 
 
 def _seed_dir(ctx: Context, seed: int) -> Path:
@@ -205,14 +205,17 @@ def _add_diagnostics(ctx: Context, result: SuperbResult) -> None:
 
     if ctx.truth is None:
         return
-    values, start, start_value = ctx.truth
+    values, start, start_value, start_observation = ctx.truth
     targets = ctx.config.targets
     for n, stats in enumerate(result.statistics):
         stats.update({f"true_{k}": v for k, v in calibration(result.labels[n], values).items()})
         stats["true_value_at_start"] = start_value
         if n < len(result.models):
             estimate = propose_labels(
-                result.models[n], start[None], aggregate=targets.aggregate, top_k=targets.top_k
+                result.models[n],
+                start_observation[None],
+                aggregate=targets.aggregate,
+                top_k=targets.top_k,
             )
             stats["model_estimate_at_start"] = float(estimate[0])
         near = np.linalg.norm(np.asarray(ctx.data.observations)[:, :2] - start, axis=1) < 2.0
