@@ -39,6 +39,25 @@ def auto_choice(row: dict[str, Any]) -> dict[str, Any]:
     return choose_iterations(labels, rule).to_json()
 
 
+def overshoot(row: dict[str, Any]) -> list[float]:
+    """Per return model of the run: the largest proposal (mean over members of the top-2
+    quantiles, before any clipping) over every 10th dataset state, minus the greatest feasible
+    return 0: how far the model extrapolates above what any state can have."""
+    from superb.core.qrn import load_qrn, propose_labels
+
+    run_dir = Path(row["run_dir"])
+    seed = row["train_seeds"][0]
+    folder = run_dir / f"seed-{seed}"
+    states = np.load(folder / "labels.npz")["observations"][::10]
+    out = []
+    for n in range(max(FIXED) + 1):
+        path = folder / f"qrn-{n}.msgpack"
+        if path.exists():
+            proposals = propose_labels(load_qrn(path), states, aggregate="mean", top_k=2)
+            out.append(float(proposals.max()))
+    return out
+
+
 def _success(row: dict[str, Any], column: str) -> float:
     return float(row["columns"][column][0]["success"])
 
@@ -52,7 +71,7 @@ def enrich(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for row in rows:
         choice = row.get("auto") or auto_choice(row)
         n = choice["iterations"]
-        row = {**row, "auto": choice}
+        row = {**row, "auto": choice, "overshoot": row.get("overshoot") or overshoot(row)}
         row["columns"] = {**row["columns"], "auto": row["columns"][f"sb{n}"]}
         out.append(row)
     return out
@@ -145,8 +164,8 @@ def label_table(rows: list[dict[str, Any]]) -> str:
     both = {k: v for k, v in pairs.items() if {"free", "bounded"} <= set(v)}
     lines = [
         "| iteration | overestimated labels, free | bounded | mean label error vs true, free "
-        "| bounded | label mean, free | bounded |",
-        "|---|---|---|---|---|---|---|",
+        "| bounded | label mean, free | bounded | largest proposal, free | bounded |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for n in range(0, max(FIXED) + 1):
         values: dict[tuple[str, str], list[float]] = defaultdict(list)
@@ -157,10 +176,14 @@ def label_table(rows: list[dict[str, Any]]) -> str:
                     values[("over", head)].append(stats[n]["true_over_fraction"])
                     values[("err", head)].append(stats[n]["true_mean_error"])
                     values[("mean", head)].append(stats[n]["mean"])
+                if n < len(row["overshoot"]):
+                    values[("top", head)].append(row["overshoot"][n])
         if not values:
             continue
         cells = [f"{100 * np.mean(values[('over', h)]):.2f} %" for h in ("free", "bounded")] + [
-            f"{np.mean(values[(k, h)]):.1f}" for k in ("err", "mean") for h in ("free", "bounded")
+            f"{np.mean(values[(k, h)]):.1f}"
+            for k in ("err", "mean", "top")
+            for h in ("free", "bounded")
         ]
         lines.append(f"| {n} | {' | '.join(cells)} |")
     return f"{len(both)} paired runs (same task, dataset seed, training seed).\n\n" + "\n".join(
