@@ -85,7 +85,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import struct
-from tqdm.auto import tqdm
 
 from superb.common.checkpoint import (
     load_model_file,
@@ -95,6 +94,7 @@ from superb.common.checkpoint import (
 from superb.common.checks import finite_float_array, is_int, is_real, observation_batch
 from superb.common.networks import MLP, ORTHOGONAL, gaussian_log_prob, sample_gaussian
 from superb.common.normalization import mean_std
+from superb.common.progress import progress_bar
 from superb.common.training import scan_updates
 from superb.data import Trajectories
 from superb.errors import DataError, SuperbError
@@ -596,7 +596,7 @@ def train_iql(
     params, opt_states = state.params, state.opt_states
 
     history: dict[str, list[Any]] = {key: [] for key in (*HISTORY_KEYS, "step")}
-    bar = tqdm(total=config.steps, desc="iql", unit="step", disable=not progress)
+    bar = progress_bar(total=config.steps, desc="iql", unit="step", disable=not progress)
     done = 0
     while done < config.steps:
         length = min(config.chunk_steps, config.steps - done)
@@ -615,13 +615,14 @@ def train_iql(
         history["step"].append(done)
         if log is not None:
             log(done, {key: float(info[key]) for key in HISTORY_KEYS})
-        bar.update(length)
         if progress:
             bar.set_postfix(
                 v=f"{float(info['v_mean']):.3g}",
                 q=f"{float(info['q_mean']):.3g}",
                 critic=f"{float(info['critic_loss']):.3g}",
+                refresh=False,
             )
+        bar.update(length)
     bar.close()
     return IQLModel(
         params=params,

@@ -45,7 +45,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from flax import struct
-from tqdm.auto import tqdm
 
 from superb.common.checkpoint import (
     load_model_file,
@@ -60,6 +59,7 @@ from superb.common.networks import (
     sample_gaussian,
 )
 from superb.common.normalization import mean_std
+from superb.common.progress import progress_bar
 from superb.common.training import scan_updates
 from superb.errors import SuperbError
 
@@ -409,7 +409,7 @@ def train_policy(
     init_key, shuffle_key = jax.random.split(jax.random.key(seed))
     state = create(config, init_key, inputs.shape[1], targets.shape[1])
 
-    bar = tqdm(range(config.epochs), desc="policy", unit="epoch", disable=not progress)
+    bar = progress_bar(range(config.epochs), desc="policy", unit="epoch", disable=not progress)
     for epoch in bar:
         state, info = _train_epoch(
             state,
@@ -424,7 +424,7 @@ def train_policy(
             loss = float(info["loss"])
             if log is not None:
                 log(epoch + 1, {"loss": loss})
-            bar.set_postfix(loss=f"{loss:.4f}")
+            bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
         if on_epoch is not None and every > 0 and (epoch + 1) % every == 0:
             on_epoch(epoch + 1, PolicyModel(params=state.params, config=config, **stats))
     bar.close()

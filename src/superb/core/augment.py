@@ -245,9 +245,9 @@ def run_superb(
     last = iterations
     bar = None
     if progress:
-        from tqdm.auto import tqdm
+        from superb.common.progress import progress_bar
 
-        bar = tqdm(total=iterations + int(train_final_model), desc="SUPERB", unit="QRN")
+        bar = progress_bar(total=iterations + int(train_final_model), desc="SUPERB", unit="QRN")
     n = 0
     while n < last or (n == last and train_final_model):
         model = load_model(n) if load_model is not None else None

@@ -389,9 +389,9 @@ def train_qrn(
     epochs: Iterable[int] = range(config.epochs)
     bar = None
     if progress:
-        from tqdm.auto import tqdm
+        from superb.common.progress import progress_bar
 
-        epochs = bar = tqdm(epochs, desc="QRN", unit="epoch")
+        epochs = bar = progress_bar(epochs, desc="QRN", unit="epoch")
     for epoch in epochs:
         params, opt_state, losses = _train_epoch(
             params,
@@ -409,7 +409,7 @@ def train_qrn(
             if log is not None:
                 log(epoch + 1, {"loss": loss})
             if bar is not None:
-                bar.set_postfix(loss=f"{loss:.4f}")
+                bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
     return QRNModel(
         params=params,
         obs_mean=obs_mean,

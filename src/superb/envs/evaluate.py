@@ -94,9 +94,9 @@ def evaluate_policy(
         distances = np.full(episodes, np.nan)
         bar = None
         if progress:
-            from tqdm.auto import tqdm
+            from superb.common.progress import progress_bar
 
-            bar = tqdm(desc="evaluate", unit="step", leave=False)
+            bar = progress_bar(desc="evaluate", unit="step", leave=False)
         while active.any():
             # The policy and the targets see the whole batch every step (finished episodes
             # included) so that their compiled shapes never change.
@@ -116,7 +116,9 @@ def evaluate_policy(
                 goal = np.where(active, targets.update(goal, obs, rewards), goal)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(running=int(active.sum()), success=int(successes.sum()))
+                bar.set_postfix(
+                    running=int(active.sum()), success=int(successes.sum()), refresh=False
+                )
         if bar is not None:
             bar.close()
     finally:

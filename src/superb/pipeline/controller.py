@@ -40,6 +40,7 @@ from superb.agents import sac
 from superb.common.atomic import atomic_path, write_text
 from superb.common.checkpoint import load_kind, save_checkpoint
 from superb.common.checks import is_int
+from superb.common.progress import progress_bar
 from superb.data.generators.controller import CONTROLLER_KIND
 from superb.envs.ant_xy import CONTROLLER_INPUT_DIM, AntDirectionEnv
 from superb.errors import SuperbError
@@ -229,9 +230,9 @@ def train_controller(
     key = jax.random.fold_in(jax.random.key(plan.seed), 7)
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=plan.steps, initial=run["step"], desc="ant controller", unit="step")
+        bar = progress_bar(
+            total=plan.steps, initial=run["step"], desc="ant controller", unit="step"
+        )
     buffer = run["buffer"]
     while run["step"] < plan.steps:
         for _ in range(min(plan.chunk, plan.steps - run["step"])):

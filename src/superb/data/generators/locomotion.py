@@ -67,7 +67,7 @@ def generate_locomotion_random(
     n = require_int("num_transitions", num_transitions, 1)
     seed = require_int("seed", seed, 0)
 
-    from tqdm.auto import tqdm
+    from superb.common.progress import progress_bar
 
     rng = np.random.default_rng(seed)
     gym_env = make_locomotion_env(name)
@@ -87,7 +87,7 @@ def generate_locomotion_random(
         "infos/qvel": np.zeros((n, unwrapped.model.nv), np.float32),
     }
     actions = rng.uniform(low, high, size=(n, act_dim)).astype(np.float32)
-    bar = tqdm(total=n, desc=f"{name}-random", unit="step", disable=not progress)
+    bar = progress_bar(total=n, desc=f"{name}-random", unit="step", disable=not progress)
     try:
         gym_env.action_space.seed(int(rng.integers(2**31)))
         obs, _ = gym_env.reset(seed=int(rng.integers(2**31)))

@@ -270,7 +270,7 @@ def generate_maze2d(
         1,
     )
 
-    from tqdm.auto import tqdm
+    from superb.common.progress import progress_bar
 
     rng = np.random.default_rng(seed)
     env = make_maze2d_env(maze, reward, max_episode_steps=n + 1)
@@ -295,7 +295,7 @@ def generate_maze2d(
     set_env_goal(env, target)
     noises = rng.normal(0.0, noise, size=(n, 2))
     since_target = 0
-    bar = tqdm(total=n, desc=f"maze2d-{maze}", unit="step", disable=not progress)
+    bar = progress_bar(total=n, desc=f"maze2d-{maze}", unit="step", disable=not progress)
     try:
         for t in range(n):
             state = obs["observation"]

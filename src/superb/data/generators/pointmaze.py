@@ -458,11 +458,11 @@ def generate_locomaze(
     steps = require_int("max_episode_steps", max_episode_steps, 2)
     key = (maze, kind, steps, noise, body, controller_path)
 
-    from tqdm.auto import tqdm
+    from superb.common.progress import progress_bar
 
     num_episodes = episodes_needed(num_transitions, steps)
     rngs = np.random.default_rng(seed).spawn(num_episodes)
-    bar = tqdm(
+    bar = progress_bar(
         total=num_episodes, desc=f"{body}maze-{maze}-{kind}", unit="ep", disable=not progress
     )
     episodes: list[dict[str, np.ndarray]] = []
