@@ -300,10 +300,20 @@ def data_list() -> None:
             p.name
             for p in (registry.cache_dir() / "generated").glob(f"{spec.base_name or name}-n*")
         )
-        rows.append([name, spec.description, ", ".join(cached) if cached else "not generated"])
-    typer.echo(markdown_table(["name", "what", "cached (size, seed)"], rows))
+        quick = QUICK_POINTMAZE_SIZE if spec.generator == "pointmaze" else spec.default_size
+        sizes = f"{quick:,}" + (f" ({spec.default_size:,})" if quick != spec.default_size else "")
+        rows.append(
+            [name, spec.description, sizes, ", ".join(cached) if cached else "not generated"]
+        )
     typer.echo(
-        f"\nCache: {registry.cache_dir()} (set SUPERB_DATA to move it). Also readable: D4RL "
+        markdown_table(
+            ["name", "what", "default size (paper presets)", "cached (size, seed)"], rows
+        )
+    )
+    typer.echo(
+        "\nDefault size: what `superb run` generates without --data-size under the quick "
+        "preset (in brackets under the paper presets, where they differ).\n"
+        f"Cache: {registry.cache_dir()} (set SUPERB_DATA to move it). Also readable: D4RL "
         "files as $SUPERB_DATA/d4rl/NAME.hdf5 or in D4RL's own folder ($D4RL_DATASET_DIR, "
         "default ~/.d4rl/datasets), OGBench files in ~/.ogbench/data, Minari ids "
         "under $MINARI_DATASETS_PATH, and any .hdf5/.npz path or Minari folder."
@@ -499,8 +509,24 @@ DEFAULT_METHODS = "bc,rvs,superb"
 DEFAULT_ITERATIONS = "1,2,3"
 DEFAULT_SEEDS = "1"
 DEFAULT_PRESET = "quick"
-DEMO_SIZE = 200_000
+# The quick preset's size for the generated point mazes (the size it was chosen at), for every
+# task of the family alike; the paper presets use the registry's (OGBench's 1M).
+QUICK_POINTMAZE_SIZE = 200_000
 QUICK_EPISODES = 20
+
+
+def _default_size(dataset: str, preset: str) -> int | None:
+    """The data size a run uses when ``--data-size`` is left out: the quick preset's size for
+    a generated point maze (any task), else None (the registry's default)."""
+    from superb.envs.registry import resolve
+
+    try:
+        spec = resolve(dataset)
+    except SuperbError:
+        return None  # a path or a Minari id: read as it is
+    if preset == "quick" and spec.origin == "generated" and spec.generator == "pointmaze":
+        return QUICK_POINTMAZE_SIZE
+    return None
 
 
 def parse_iterations(text: str) -> tuple[tuple[int, ...], int]:
@@ -689,7 +715,7 @@ def run(
                     merged[section] = values
             config = config_from_dict(merged)
         config = apply_overrides(config, list(overrides or []))
-        is_demo = dataset == DEMO_DATASET and data_size is None
+        data_size = _default_size(dataset, preset) if data_size is None else data_size
         fixed_iterations, auto_iterations = parse_iterations(iterations)
         plan = RunPlan(
             dataset=dataset,
@@ -698,7 +724,7 @@ def run(
             auto_iterations=auto_iterations,
             seeds=parse_seeds(seeds),
             data_seed=data_seed,
-            data_size=DEMO_SIZE if is_demo else data_size,
+            data_size=data_size,
             eval_episodes=episodes
             if episodes is not None
             else (QUICK_EPISODES if preset == "quick" else 100),
@@ -710,9 +736,12 @@ def run(
         typer.echo(f"Run directory: {run_dir}")
     if preset == "quick" and resume is None and episodes is None:
         typer.echo(f"Quick preset: {plan.eval_episodes} evaluation episodes per policy.")
+    size_note = ""
+    if plan.data_size is not None and resume is None:
+        size_note = f" (generated at --data-size {plan.data_size:,}, data seed {plan.data_seed})"
     typer.echo(
         f"Dataset: {plan.dataset}, {inputs.data.num_steps:,} transitions in "
-        f"{inputs.data.num_episodes:,} episodes"
+        f"{inputs.data.num_episodes:,} episodes{size_note}"
     )
     results = run_experiment(plan, config, run_dir, inputs=inputs, progress=not quiet)
     plots = plot_all([run_dir], run_dir / "plots")
