@@ -338,3 +338,39 @@ def test_minari_dict_observations_are_flattened_to_rank_2() -> None:
     assert flat.shape == (4, 8)
     only = _flat_observations({"observation": np.zeros((4, 5)), "desired_goal": 0}, "x")
     assert only.shape == (4, 5)
+
+
+def test_converted_minari_dataset_recovers_its_evaluation_env(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Through Minari's own API: the converted dataset loads, carries the env's real spaces,
+    and recover_environment(eval_env=True) gives the evaluation env, in which an episode runs."""
+    import shutil
+
+    import minari
+
+    from superb.pipeline.cli import main
+
+    monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
+    out = tmp_path / "converted"
+    args = ["data", "convert", "pointmaze-medium-stitch-singletask", str(out), "--size", "600"]
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    assert info.value.code in (0, None), capsys.readouterr().err
+    dataset_id = json.loads((out / "data" / "metadata.json").read_text())["dataset_id"]
+    root = tmp_path / "minari"
+    shutil.move(str(out), str(root / dataset_id))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    dataset = minari.load_dataset(dataset_id)
+    assert dataset.total_steps == 600
+    assert float(dataset.action_space.low.min()) == -1.0
+    assert float(dataset.action_space.high.max()) == 1.0
+    env = dataset.recover_environment(eval_env=True)
+    assert env.spec.id == "pointmaze-medium-singletask-task1-v0"
+    env.reset(seed=0)
+    steps, done = 0, False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        steps, done = steps + 1, terminated or truncated
+    assert steps <= env.spec.max_episode_steps
+    env.close()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 from superb.data.trajectories import Trajectories
 from superb.errors import DataError, SuperbError
@@ -46,8 +47,18 @@ def read_dataset(path: str | os.PathLike[str], fmt: str | None = None) -> Trajec
     raise DataError("file", "unknown format (expected .hdf5, .npz or a Minari folder)", str(path))
 
 
-def write_dataset(path: str | os.PathLike[str], data: Trajectories, fmt: str | None = None) -> str:
-    """Write ``data``; the format comes from ``fmt`` or the suffix (a bare folder: Minari)."""
+def write_dataset(
+    path: str | os.PathLike[str],
+    data: Trajectories,
+    fmt: str | None = None,
+    *,
+    env: Any = None,
+) -> str:
+    """Write ``data``; the format comes from ``fmt`` or the suffix (a bare folder: Minari).
+
+    ``env`` (a gymnasium env, Minari only) is the dataset's evaluation environment: its spec is
+    written as Minari's ``env_spec`` and ``eval_env_spec`` and its spaces as the dataset's.
+    """
     suffix = Path(path).suffix.lower()
     fmt = fmt or {".hdf5": "d4rl", ".h5": "d4rl", ".npz": "ogbench"}.get(suffix, "minari")
     if fmt == "d4rl":
@@ -61,7 +72,7 @@ def write_dataset(path: str | os.PathLike[str], data: Trajectories, fmt: str | N
     elif fmt == "minari":
         from superb.data.minari_io import write_minari
 
-        write_minari(path, data, dataset_id=f"superb/{Path(path).name}-v0")
+        write_minari(path, data, dataset_id=f"superb/{Path(path).name}-v0", env=env)
     else:
         raise SuperbError(f"unknown format '{fmt}' (choose from {', '.join(FORMATS)})")
     return fmt

@@ -206,11 +206,17 @@ def read_minari(name_or_path: str | os.PathLike[str]) -> Trajectories:
         raise error.with_source(str(folder)) from None
 
 
-def write_minari(path: str | os.PathLike[str], data: Trajectories, dataset_id: str) -> None:
+def write_minari(
+    path: str | os.PathLike[str], data: Trajectories, dataset_id: str, env: Any = None
+) -> None:
     """Write ``data`` as a Minari dataset folder at ``path`` (needs ``minari[create]``).
 
-    Observations and actions are written as Box spaces; extras named ``infos/<key>`` become
-    per-step infos (padded to ``T + 1`` entries with the last value).
+    With ``env`` (the dataset's evaluation env, a gymnasium env with a registered spec), its
+    spec becomes the dataset's ``env_spec`` and ``eval_env_spec`` (so Minari's
+    ``recover_environment(eval_env=True)`` rebuilds it) and its spaces the dataset's, with the
+    space's dtype set to the data's; without, observations and actions are unbounded Boxes.
+    Extras named ``infos/<key>`` become per-step infos (padded to ``T + 1`` entries with the
+    last value).
     """
     try:
         import gymnasium as gym
@@ -242,8 +248,19 @@ def write_minari(path: str | os.PathLike[str], data: Trajectories, dataset_id: s
             )
         )
 
-    def box(array: np.ndarray) -> gym.spaces.Box:
+    def box(array: np.ndarray, like: Any = None) -> gym.spaces.Box:
+        if isinstance(like, gym.spaces.Box) and like.shape == array.shape[1:]:
+            low, high = like.low.astype(array.dtype), like.high.astype(array.dtype)
+            return gym.spaces.Box(low, high, like.shape, array.dtype)
         return gym.spaces.Box(-np.inf, np.inf, array.shape[1:], array.dtype)
+
+    actions = np.asarray(data.actions)
+    if actions.ndim == 2:
+        action_space = box(actions, getattr(env, "action_space", None))
+    else:
+        action_space = gym.spaces.Box(-np.inf, np.inf, (), actions.dtype)
+    observation_space = box(data.observations, getattr(env, "observation_space", None))
+    spec = getattr(env, "spec", None)
 
     previous = os.environ.get("MINARI_DATASETS_PATH")
     with tempfile.TemporaryDirectory(dir=target.parent if target.parent.exists() else None) as tmp:
@@ -256,10 +273,10 @@ def write_minari(path: str | os.PathLike[str], data: Trajectories, dataset_id: s
                 minari.create_dataset_from_buffers(
                     dataset_id,
                     buffers,
-                    observation_space=box(data.observations),
-                    action_space=box(np.asarray(data.actions).reshape(data.num_steps, -1))
-                    if np.asarray(data.actions).ndim == 2
-                    else gym.spaces.Box(-np.inf, np.inf, (), data.actions.dtype),
+                    env=spec,
+                    eval_env=spec,
+                    observation_space=observation_space,
+                    action_space=action_space,
                     data_format="hdf5",
                 )
         finally:

@@ -460,11 +460,32 @@ def data_convert(
     from superb.data.io import write_dataset
     from superb.envs import datasets
 
-    data, _ = datasets.load(source, size=size, seed=seed)
-    fmt = write_dataset(target, data)
+    data, spec = datasets.load(source, size=size, seed=seed)
+    env = _minari_env(spec) if write_format(target) == "minari" else None
+    try:
+        fmt = write_dataset(target, data, env=env)
+    finally:
+        if env is not None:
+            env.close()
+    note = f", evaluation env {env.spec.id}" if env is not None else ""
     typer.echo(
-        f"wrote {target} ({fmt}, {data.num_episodes} episodes, {data.num_steps} transitions)"
+        f"wrote {target} ({fmt}, {data.num_episodes} episodes, {data.num_steps} transitions{note})"
     )
+
+
+def write_format(target: Path) -> str:
+    return {".hdf5": "d4rl", ".h5": "d4rl", ".npz": "ogbench"}.get(target.suffix.lower(), "minari")
+
+
+def _minari_env(spec: object) -> object | None:
+    """The evaluation env to record in a Minari dataset: one the registry builds with plain
+    ``gymnasium.make`` (so Minari can rebuild it from its spec); None otherwise."""
+    from superb.envs.make import make_env
+
+    env_spec = getattr(spec, "env", None)
+    if env_spec is None or env_spec.builder != "gymnasium":
+        return None
+    return make_env(spec)
 
 
 @data_app.command("train-controller")
