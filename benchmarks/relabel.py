@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/relabel.py [--steps N]``. Layouts: OGBench st
 (200-step episodes) and navigate-like (1000-step episodes). Besides the package's compiled
 (numba) kernel and a plain transcription of Appendix B.1's loop, it times a JAX
 ``associative_scan`` formulation (the recursion composes maps ``x -> A + B max(x, C)``), the
-alternative for accelerators, to show why the package uses numba on CPU.
+kernel the package selects on accelerators, to show why it uses numba on CPU.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from superb.core.augment import paper_relabel_loop, relabel
+from superb.core.returns import backward_induction
 from superb.data import Trajectories
 
 
@@ -49,26 +50,14 @@ def naive(data: Trajectories, suffix: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def jax_scan_relabel():
-    import jax
-    import jax.numpy as jnp
+    """The package's associative-scan kernel (the default on accelerators), as ``relabel``
+    calls it for the paper rule (tails 0)."""
 
-    jax.config.update("jax_enable_x64", True)
-
-    def combine(later, earlier):
-        # Each element (A, B, C) is the map x -> A + B * max(x, C); compose later into earlier.
-        a2, b2, c2 = later
-        a1, b1, c1 = earlier
-        safe_b2 = jnp.where(b2 > 0, b2, 1.0)
-        c = jnp.where(b2 > 0, jnp.maximum(c2, (c1 - a2) / safe_b2), -jnp.inf)
-        a = jnp.where(b2 > 0, a1 + b1 * a2, a1 + b1 * jnp.maximum(a2, c1))
-        return a, b1 * b2, c
-
-    @jax.jit
     def run(rewards, next_proposals, is_last, gamma):
-        b = jnp.where(is_last, 0.0, gamma)
-        c = jnp.where(is_last, -jnp.inf, next_proposals)
-        out, _, _ = jax.lax.associative_scan(combine, (rewards, b, c), reverse=True)
-        return out
+        tails = np.zeros_like(rewards)
+        return backward_induction(
+            rewards, next_proposals, is_last, tails, gamma, kernel="associative"
+        )
 
     return run
 
@@ -111,10 +100,7 @@ def main() -> None:
         kernel = time_best(lambda: relabel(data, nxt, gamma, rule="paper"), 5)  # noqa: B023
         jax_out = np.asarray(jax_run(data.rewards, nxt, data.is_last, gamma))
         np.testing.assert_allclose(jax_out, labels, rtol=1e-9, atol=1e-9)
-        jax_time = time_best(
-            lambda: jax_run(data.rewards, nxt, data.is_last, gamma).block_until_ready(),  # noqa: B023
-            5,
-        )
+        jax_time = time_best(lambda: jax_run(data.rewards, nxt, data.is_last, gamma), 5)  # noqa: B023
         small = make_dataset(args.naive_steps, episode_length)
         small_suffix = suffix[: small.num_steps]
         reference = naive(small, small_suffix, gamma)

@@ -101,3 +101,25 @@ def test_iql_locomotion_reward_scaling() -> None:
     # equal returns: nothing to scale by
     same = np.array([4.0, 6.0, 7.0, 3.0])
     np.testing.assert_array_equal(scale_by_return_range(same, np.array([0, 2, 4])), same)
+
+
+def test_associative_kernel_equals_the_numba_kernel() -> None:
+    """The accelerator's kernel (a parallel associative scan) against the sequential one on
+    random episodes, proposals (some -inf) and tails, gamma < 1 and = 1."""
+    from superb.core.returns import backward_induction
+
+    rng = np.random.default_rng(7)
+    n = 5000
+    is_last = rng.random(n) < 0.02
+    is_last[-1] = True
+    rewards = rng.normal(size=n)
+    proposals = np.where(rng.random(n) < 0.3, -np.inf, rng.normal(0, 5, size=n))
+    tails = rng.normal(size=n)
+    for gamma in (0.99, 1.0):
+        numba_labels = backward_induction(rewards, proposals, is_last, tails, gamma, kernel="numba")
+        scan_labels = backward_induction(
+            rewards, proposals, is_last, tails, gamma, kernel="associative"
+        )
+        np.testing.assert_allclose(scan_labels, numba_labels, rtol=1e-10, atol=1e-9)
+    with pytest.raises(SuperbError, match="relabel kernel"):
+        backward_induction(rewards, proposals, is_last, tails, 0.9, kernel="gpu")

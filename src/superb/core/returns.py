@@ -14,7 +14,8 @@ never reaches the goal earns exactly the floor ``-1 / (1 - gamma)``, the natural
 
 from __future__ import annotations
 
-from typing import Literal
+import functools
+from typing import Any, Literal
 
 import numba
 import numpy as np
@@ -50,12 +51,17 @@ def _reverse_scan(rewards, next_proposals, is_last, tails, gamma):  # pragma: no
     return labels
 
 
+RELABEL_KERNELS: tuple[str, ...] = ("numba", "associative")
+
+
 def backward_induction(
     rewards: np.ndarray,
     next_proposals: np.ndarray,
     is_last: np.ndarray,
     tails: np.ndarray,
     gamma: float,
+    *,
+    kernel: str | None = None,
 ) -> np.ndarray:
     """The segment-wise reverse scan behind every label in this package.
 
@@ -63,17 +69,78 @@ def backward_induction(
     where ``p_i = next_proposals[i]`` is a proposed return for the state step ``i`` leads to.
     For an episode's last step: ``label_i = r_i + gamma * tails[i]``.
 
-    This equals Appendix B.1's ``max(r_i + gamma ret_{i+1}, r_i + gamma p_{i+1})`` bit for bit
-    (``x -> r + gamma x`` is monotone, and so is its floating-point rounding). With every
-    proposal ``-inf`` it is the plain discounted return-to-go. Returns float64 labels.
+    Two kernels compute it. ``numba`` (the default on CPU) is the sequential loop; it equals
+    Appendix B.1's ``max(r_i + gamma ret_{i+1}, r_i + gamma p_{i+1})`` bit for bit (``x -> r +
+    gamma x`` is monotone, and so is its floating-point rounding). ``associative`` (the default
+    on an accelerator) composes the steps' maps ``x -> A + B max(x, C)`` with JAX's parallel
+    ``associative_scan`` in float64: on CPU it is 15-20x slower than numba, on a GPU it runs in
+    logarithmic depth; it agrees with numba to float64 rounding, not bit for bit (the
+    composition regroups the sums). With every proposal ``-inf`` it is the plain discounted
+    return-to-go. Returns float64 labels.
     """
-    return _reverse_scan(
+    arrays = (
         np.ascontiguousarray(rewards, dtype=np.float64),
         np.ascontiguousarray(next_proposals, dtype=np.float64),
         np.ascontiguousarray(is_last, dtype=np.bool_),
         np.ascontiguousarray(tails, dtype=np.float64),
-        float(gamma),
     )
+    kernel = kernel or _default_kernel()
+    if kernel == "numba":
+        return _reverse_scan(*arrays, float(gamma))
+    if kernel == "associative":
+        return _associative_reverse_scan(*arrays, float(gamma))
+    raise SuperbError(f"unknown relabel kernel '{kernel}' (choose from {RELABEL_KERNELS})")
+
+
+def _default_kernel() -> str:
+    import jax
+
+    return "numba" if jax.default_backend() == "cpu" else "associative"
+
+
+def _compose(later: tuple, earlier: tuple) -> tuple:
+    """Compose two steps' maps ``x -> A + B max(x, C)``: first ``later``, then ``earlier``."""
+    import jax.numpy as jnp
+
+    a2, b2, c2 = later
+    a1, b1, c1 = earlier
+    live = b2 > 0  # b2 = 0: ``later`` ignores its input (an episode's last step)
+    safe_b2 = jnp.where(live, b2, 1.0)
+    c = jnp.where(live, jnp.maximum(c2, (c1 - a2) / safe_b2), -jnp.inf)
+    a = jnp.where(live, a1 + b1 * a2, a1 + b1 * jnp.maximum(a2, c1))
+    return a, b1 * b2, c
+
+
+def _associative_reverse_scan(
+    rewards: np.ndarray,
+    next_proposals: np.ndarray,
+    is_last: np.ndarray,
+    tails: np.ndarray,
+    gamma: float,
+) -> np.ndarray:
+    import jax
+    import jax.numpy as jnp
+
+    with jax.enable_x64(True):
+        # step i: x -> r_i + gamma max(x, p_i) inside an episode, r_i + gamma tail_i at its end
+        a = jnp.where(is_last, rewards + gamma * tails, rewards)
+        b = jnp.where(is_last, 0.0, gamma)
+        c = jnp.where(is_last, -jnp.inf, next_proposals)
+        out, _, _ = _jitted_scan()(a, b, c)
+        return np.asarray(out, dtype=np.float64)
+
+
+def _scan_impl(a: Any, b: Any, c: Any) -> Any:
+    import jax
+
+    return jax.lax.associative_scan(_compose, (a, b, c), reverse=True)
+
+
+@functools.cache
+def _jitted_scan() -> Any:
+    import jax
+
+    return jax.jit(_scan_impl)
 
 
 def check_gamma(gamma: float) -> float:
