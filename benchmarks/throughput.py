@@ -47,7 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from superb import qrn
+from superb.core import qrn
 from superb.core.qrn import QRNConfig
 
 Shape = tuple[int, int]
@@ -181,10 +181,11 @@ def train_runner(setting: Setting) -> tuple[Callable[[], Any], int]:
     state = {"params": qrn.init_params(jax.random.key(0), setting.obs_dim, config)}
     state["opt"] = jax.vmap(qrn._optimizer(config).init)(state["params"])
     key = jax.random.key(1)
+    bounds = qrn.normalised_bounds(config, 0.0, 1.0)
 
     def epoch() -> None:
         params, opt, losses = qrn._train_epoch(
-            state["params"], state["opt"], key, x, y,
+            state["params"], state["opt"], key, x, y, bounds,
             config=config, batch_size=batch, num_batches=steps,
         )  # fmt: skip
         losses.block_until_ready()
