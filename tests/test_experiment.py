@@ -396,3 +396,82 @@ def test_auto_iterations_trains_the_chosen_sb_n(
             assert policies == [f"policy-sb{expected.iterations}.msgpack"]
             # stopped where the rule decided: no labels beyond the chosen N (+ the stall probe)
             assert len(labels) - 1 <= min(3, expected.iterations + 1)
+
+
+class _FakeWandbRun:
+    def __init__(self, **init: object) -> None:
+        self.init, self.logged, self.finished = init, [], False
+
+    def log(self, values: dict) -> None:
+        self.logged.append(values)
+
+    def finish(self) -> None:
+        self.finished = True
+
+
+def _small_run_args(runs: Path) -> list[str]:
+    args = run_args(runs)
+    args[args.index("--methods") + 1] = "rvs,superb"
+    args[args.index("--iterations") + 1] = "1"
+    return args
+
+
+def test_wandb_logger_gets_the_run_directory_scalars_and_config(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    """--logger wandb: every evaluation in metrics.jsonl (the source of truth) reaches wandb
+    with its value, with the run's config, offline by default."""
+    import types
+
+    runs_made: list[_FakeWandbRun] = []
+
+    def init(**kwargs: object) -> _FakeWandbRun:
+        runs_made.append(_FakeWandbRun(**kwargs))
+        return runs_made[-1]
+
+    fake = types.ModuleType("wandb")
+    fake.init = init
+    monkeypatch.setitem(sys.modules, "wandb", fake)
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    runs = tmp_path / "runs"
+    invoke([*_small_run_args(runs), "--logger", "wandb"], capsys)
+    run_dir = only_run(runs)
+    (run,) = runs_made
+    assert run.finished and run.init["mode"] == "offline" and run.init["dir"] == str(run_dir)
+    saved = json.loads((run_dir / "config.json").read_text())
+    assert run.init["config"]["qrn"] == saved["config"]["qrn"]
+    assert list(run.init["config"]["plan"]["methods"]) == saved["plan"]["methods"]
+    logged: dict[str, list[float]] = {}
+    for values in run.logged:
+        for key, value in values.items():
+            logged.setdefault(key, []).append(value)
+    records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    evaluations = [r for r in records if r["kind"] == "eval"]
+    assert evaluations
+    for record in evaluations:
+        key = f"seed{record['seed']}/{record['column']}/eval_score"
+        assert record["score"] in logged[key]
+
+
+def test_wandb_logger_offline_with_the_real_package(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    pytest.importorskip("wandb")
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    runs = tmp_path / "runs"
+    invoke([*_small_run_args(runs), "--logger", "wandb"], capsys)
+    (offline,) = (only_run(runs) / "wandb").glob("offline-run-*")
+    (events,) = offline.glob("run-*.wandb")
+    assert events.stat().st_size > 0
+
+
+def test_unknown_logger_is_refused_before_anything_is_written(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    runs = tmp_path / "runs"
+    with pytest.raises(SystemExit) as info:
+        main([*_small_run_args(runs), "--logger", "mlflow"])
+    assert info.value.code == 2
+    assert "--logger: unknown logger 'mlflow'" in capsys.readouterr().err
+    assert not runs.exists()

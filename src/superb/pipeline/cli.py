@@ -688,17 +688,26 @@ def run(
     resume: Annotated[Path | None, typer.Option(help="Continue a run directory.")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bars, warnings only.")] = False,
     log_level: Annotated[str, typer.Option(help="debug, info, warning, error.")] = "info",
+    logger: Annotated[
+        str,
+        typer.Option(
+            help="tensorboard (when tensorboardX is installed), or wandb: also Weights & "
+            "Biases, offline unless WANDB_MODE says otherwise (pip install 'superb[wandb]')."
+        ),
+    ] = "tensorboard",
 ) -> None:
     """The main job: labels, policies and evaluation for every method and seed."""
     import time
 
     from superb.pipeline.config import apply_overrides, config_from_dict, config_to_dict, get_preset
+    from superb.pipeline.metrics import check_logger
     from superb.pipeline.plan import RunPlan
     from superb.pipeline.report import auto_table, diagnostics_table, plot_all, results_table
     from superb.pipeline.run import prepare_inputs, run_experiment
     from superb.pipeline.rundir import load_run_config, new_run_dir
 
     _setup_logging(quiet, log_level)
+    check_logger(logger)
     start = time.perf_counter()
     if resume is not None:
         given = {
@@ -764,7 +773,9 @@ def run(
         f"Dataset: {plan.dataset}, {inputs.data.num_steps:,} transitions in "
         f"{inputs.data.num_episodes:,} episodes{size_note}"
     )
-    results = run_experiment(plan, config, run_dir, inputs=inputs, progress=not quiet)
+    results = run_experiment(
+        plan, config, run_dir, inputs=inputs, progress=not quiet, logger=logger
+    )
     plots = plot_all([run_dir], run_dir / "plots")
     typer.echo("")
     typer.echo(results_table([results]))

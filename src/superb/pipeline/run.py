@@ -145,14 +145,23 @@ def run_experiment(
     *,
     inputs: Inputs | None = None,
     progress: bool = True,
+    logger: str = "tensorboard",
 ) -> dict[str, Any]:
-    """Run (or resume) every seed and column of ``plan`` in ``run_dir``; the results."""
+    """Run (or resume) every seed and column of ``plan`` in ``run_dir``; the results.
+
+    ``logger="wandb"`` also sends the scalars and the config to Weights & Biases (offline).
+    """
     from superb.pipeline.report import auto_table, diagnostics_table, results_table
 
     start = time.perf_counter()
     inputs = inputs or prepare_inputs(plan, config, progress=progress)
     save_run_config(run_dir, plan, config)
-    metrics = MetricsLog(run_dir)
+    from dataclasses import asdict
+
+    from superb.pipeline.config import config_to_dict
+
+    run_config = {"plan": asdict(plan), **config_to_dict(config)}
+    metrics = MetricsLog(run_dir, logger=logger, config=run_config)
     cols = plan.columns
     records: dict[str, dict[int, dict[str, Any]]] = {c.key: {} for c in cols}
     label_stats: dict[int, list[dict[str, float]]] = {}
