@@ -406,6 +406,9 @@ def dataset_names() -> list[str]:
     for maze in ("medium", "large", "giant"):
         for kind in ("stitch", "navigate"):
             names += [f"pointmaze-{maze}-{kind}", f"pointmaze-{maze}-{kind}-singletask"]
+    for maze in ("medium", "large", "giant"):
+        for kind in ("stitch", "navigate"):
+            names += [f"antmaze-{maze}-{kind}", f"antmaze-{maze}-{kind}-singletask"]
     names += [f"maze2d-{m}{d}" for m in ("umaze", "medium", "large") for d in ("", "-dense")]
     names += [f"{e}-random" for e in ("hopper", "halfcheetah", "walker2d")]
     return names
