@@ -73,7 +73,9 @@ def main() -> None:
             scores, picks = [], defaultdict(int)
             for rs in by_task.values():
                 chosen = [choose_iterations(r["labels"], rule).iterations for r in rs]
-                scores.append(np.mean([r["success"][f"sb{n}"] for r, n in zip(rs, chosen, strict=True)]))
+                scores.append(
+                    np.mean([r["success"][f"sb{n}"] for r, n in zip(rs, chosen, strict=True)])
+                )
                 for n in chosen:
                     picks[n] += 1
             counts = "/".join(str(picks[n]) for n in range(1, most + 1))
