@@ -154,6 +154,7 @@ def test_controller_training_resumes_exactly(tmp_path, monkeypatch) -> None:
     config = SACConfig(hidden=(16,), batch_size=32)
     whole = controller.train_controller(tmp_path / "a", plan, config, progress=False)
     assert whole["updates"] == 600 and len(whole["direction_following"]["speeds"]) == 8
+    assert (tmp_path / "a" / "curve.png").stat().st_size > 0
     save = controller._save
 
     def killed_after_600(out, run, state, env):

@@ -45,7 +45,13 @@ from superb.data.generators.controller import CONTROLLER_KIND
 from superb.envs.ant_xy import CONTROLLER_INPUT_DIM, AntDirectionEnv
 from superb.errors import SuperbError
 
-__all__ = ["ControllerPlan", "direction_speeds", "save_controller", "train_controller"]
+__all__ = [
+    "ControllerPlan",
+    "direction_speeds",
+    "plot_training",
+    "save_controller",
+    "train_controller",
+]
 
 CHECKPOINT_KIND = "superb-sac-online-v1"
 EVAL_DIRECTIONS = 8
@@ -289,5 +295,42 @@ def train_controller(
         "direction_following": measured,
     }
     write_text(out / "manifest.json", json.dumps(manifest, indent=1, sort_keys=True))
+    plot_training(out / "log.jsonl", out / "curve.png")
     env.close()
     return manifest
+
+
+def plot_training(log_path: Path, png: Path) -> Path:
+    """The training curve: direction-following speed at each evaluation (mean and least of
+    the 8 directions) and the critic loss and temperature per chunk."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    records = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+    evals = [r for r in records if r["kind"] == "eval"]
+    train = [r for r in records if r["kind"] == "train"]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    steps = [r["step"] / 1000 for r in evals]
+    left.plot(steps, [r["mean_speed"] for r in evals], marker="o", label="mean of 8 directions")
+    left.plot(steps, [r["min_speed"] for r in evals], marker="o", label="least of 8")
+    left.set_xlabel("environment steps (thousands)")
+    left.set_ylabel("speed along the direction (units/s)")
+    left.grid(alpha=0.3)
+    left.legend()
+    x = [r["step"] / 1000 for r in train]
+    right.plot(x, [r["critic_loss"] for r in train], label="critic loss", lw=0.8)
+    right.set_yscale("log")
+    right.set_xlabel("environment steps (thousands)")
+    twin = right.twinx()
+    twin.plot(x, [r["alpha"] for r in train], color="tab:red", label="temperature", lw=0.8)
+    twin.set_yscale("log")
+    right.set_ylabel("critic loss")
+    twin.set_ylabel("temperature alpha", color="tab:red")
+    fig.suptitle("The ant controller: SAC on direction following")
+    fig.tight_layout()
+    with atomic_path(png) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+    return png
