@@ -48,6 +48,7 @@ __all__ = [
     "monte_carlo_labels",
     "paper_relabel_loop",
     "policy_training_labels",
+    "range_clipped",
     "relabel",
     "run_superb",
 ]
@@ -198,6 +199,19 @@ class SuperbResult:
         return len(self.labels) - 1
 
 
+def range_clipped(qrn_config: Any, setup: LabelSetup, clip_targets: bool) -> Any:
+    """``qrn_config`` with its target clip (and a bounded head's range) set to the labels'
+    feasible range ``[setup.floor, setup.ceiling]`` (infinite ends left open); unchanged
+    without ``clip_targets``."""
+    if not clip_targets:
+        return qrn_config
+    return replace(
+        qrn_config,
+        clip_low=setup.floor if np.isfinite(setup.floor) else None,
+        clip_high=setup.ceiling if np.isfinite(setup.ceiling) else None,
+    )
+
+
 def run_superb(
     data: Trajectories,
     setup: LabelSetup,
@@ -232,12 +246,7 @@ def run_superb(
 
     if iterations < 0:
         raise SuperbError(f"iterations must be >= 0, got {iterations}")
-    if clip_targets:
-        qrn_config = replace(
-            qrn_config,
-            clip_low=setup.floor if np.isfinite(setup.floor) else None,
-            clip_high=setup.ceiling if np.isfinite(setup.ceiling) else None,
-        )
+    qrn_config = range_clipped(qrn_config, setup, clip_targets)
     observations = np.asarray(data.observations, dtype=np.float32)
     successors = data.successor_observations().astype(np.float32, copy=False)
     labels = [monte_carlo_labels(data, setup)]

@@ -9,7 +9,7 @@ from typing import Any
 from superb.data.trajectories import Trajectories
 from superb.errors import DataError, SuperbError
 
-__all__ = ["FORMATS", "detect_format", "read_dataset", "write_dataset"]
+__all__ = ["FORMATS", "detect_format", "format_for_path", "read_dataset", "write_dataset"]
 
 FORMATS = ("d4rl", "ogbench", "minari")
 
@@ -47,6 +47,13 @@ def read_dataset(path: str | os.PathLike[str], fmt: str | None = None) -> Trajec
     raise DataError("file", "unknown format (expected .hdf5, .npz or a Minari folder)", str(path))
 
 
+def format_for_path(path: str | os.PathLike[str]) -> str:
+    """The format a path is written in: ``d4rl`` for .hdf5/.h5, ``ogbench`` for .npz, else
+    ``minari`` (a folder)."""
+    suffix = Path(path).suffix.lower()
+    return {".hdf5": "d4rl", ".h5": "d4rl", ".npz": "ogbench"}.get(suffix, "minari")
+
+
 def write_dataset(
     path: str | os.PathLike[str],
     data: Trajectories,
@@ -59,8 +66,7 @@ def write_dataset(
     ``env`` (a gymnasium env, Minari only) is the dataset's evaluation environment: its spec is
     written as Minari's ``env_spec`` and ``eval_env_spec`` and its spaces as the dataset's.
     """
-    suffix = Path(path).suffix.lower()
-    fmt = fmt or {".hdf5": "d4rl", ".h5": "d4rl", ".npz": "ogbench"}.get(suffix, "minari")
+    fmt = fmt or format_for_path(path)
     if fmt == "d4rl":
         from superb.data.d4rl_hdf5 import write_d4rl
 

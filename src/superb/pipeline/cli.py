@@ -457,11 +457,11 @@ def data_convert(
     seed: Seed = 0,
 ) -> None:
     """Convert between D4RL HDF5, OGBench npz and Minari (written atomically)."""
-    from superb.data.io import write_dataset
+    from superb.data.io import format_for_path, write_dataset
     from superb.envs import datasets
 
     data, spec = datasets.load(source, size=size, seed=seed)
-    env = _minari_env(spec) if write_format(target) == "minari" else None
+    env = _minari_env(spec) if format_for_path(target) == "minari" else None
     try:
         fmt = write_dataset(target, data, env=env)
     finally:
@@ -471,10 +471,6 @@ def data_convert(
     typer.echo(
         f"wrote {target} ({fmt}, {data.num_episodes} episodes, {data.num_steps} transitions{note})"
     )
-
-
-def write_format(target: Path) -> str:
-    return {".hdf5": "d4rl", ".h5": "d4rl", ".npz": "ogbench"}.get(target.suffix.lower(), "minari")
 
 
 def _minari_env(spec: object) -> object | None:

@@ -27,11 +27,9 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from superb.common import jsonio
 from superb.common.atomic import write_text
@@ -83,15 +81,13 @@ def prepare_inputs(plan: RunPlan, config: SuperbConfig, *, progress: bool = True
 
 def _check_head(config: SuperbConfig, setup: Any) -> None:
     """A bounded return-model head needs the range the run will clip to: refused up front."""
+    from superb.core.augment import range_clipped
     from superb.core.qrn import head_mode
 
     if config.qrn.head == "free":
         return
-    finite = [v if np.isfinite(v) else None for v in (setup.floor, setup.ceiling)]
-    if not config.labels.clip_targets:
-        finite = [None, None]
     try:
-        head_mode(replace(config.qrn, clip_low=finite[0], clip_high=finite[1]))
+        head_mode(range_clipped(config.qrn, setup, config.labels.clip_targets))
     except SuperbError as error:
         raise SuperbError(
             f"qrn.head={config.qrn.head}: {error}; this run has labels.clip_targets="
