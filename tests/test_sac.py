@@ -251,6 +251,6 @@ def test_shipped_ant_controller_follows_directions_and_stays_upright() -> None:
         for _ in range(steps):
             obs, _, terminated, _, _ = env.step(controller(obs))
             assert not terminated, f"the ant fell in direction {k}"
-        speed = (env.physics.qpos[:2] - start) @ direction / (steps * env._env.unwrapped.dt)
+        speed = (env.physics.qpos[:2] - start) @ direction / (steps * env.dt)
         env.close()
         assert speed > SHIPPED_MIN_SPEED, f"direction {k}: {speed:.2f} units/s"

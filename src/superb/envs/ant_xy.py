@@ -67,6 +67,44 @@ class AntDirectionEnv:
     def physics(self) -> Any:
         return self._env.unwrapped.data
 
+    @property
+    def dt(self) -> float:
+        """Seconds per step (0.1: 0.02 s x frame skip 5)."""
+        return float(self._env.unwrapped.dt)
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything the episode in progress depends on, JSON-able: the direction generator,
+        the steps, the direction, the time limit's count and MuJoCo's full integration state
+        (time, qpos, qvel, actuation, solver warm start: with qpos and qvel alone the solver's
+        warm start differs after a restore and runs drift)."""
+        import mujoco
+
+        model, data = self._env.unwrapped.model, self.physics
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        physics = np.empty(mujoco.mj_stateSize(model, spec))
+        mujoco.mj_getState(model, data, physics, spec)
+        return {
+            "rng": self._rng.bit_generator.state,
+            "steps": self._steps,
+            "direction": self.direction.tolist(),
+            "episode_steps": self._env._elapsed_steps,
+            "physics": physics.tolist(),
+        }
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Continue exactly where :meth:`snapshot` was taken (in an env built the same way)."""
+        import mujoco
+
+        self.reset()  # the wrappers need a reset before they step
+        self._rng.bit_generator.state = snapshot["rng"]
+        self._steps = int(snapshot["steps"])
+        self.direction = np.asarray(snapshot["direction"], dtype=np.float64)
+        self._env._elapsed_steps = int(snapshot["episode_steps"])
+        model, data = self._env.unwrapped.model, self.physics
+        physics = np.asarray(snapshot["physics"], dtype=np.float64)
+        mujoco.mj_setState(model, data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(model, data)
+
     def _draw(self) -> None:
         self.direction = self._fixed if self._fixed is not None else unit_direction(self._rng)
 

@@ -53,7 +53,7 @@ __all__ = [
     "train_controller",
 ]
 
-CHECKPOINT_KIND = "superb-sac-online-v1"
+CHECKPOINT_KIND = "superb-sac-online-v2"  # v2: the env's own snapshot
 EVAL_DIRECTIONS = 8
 
 
@@ -99,8 +99,7 @@ def direction_speeds(
             if terminated:
                 ok = False
                 break
-        dt = env._env.unwrapped.dt
-        speeds.append(float((env.physics.qpos[:2] - start) @ direction / (steps * dt)))
+        speeds.append(float((env.physics.qpos[:2] - start) @ direction / (steps * env.dt)))
         upright.append(ok)
         env.close()
     return {
@@ -112,26 +111,6 @@ def direction_speeds(
 
 
 # ---------------------------------------------------------------------------- checkpoints
-def _physics_state(env: AntDirectionEnv) -> np.ndarray:
-    """MuJoCo's full integration state (time, qpos, qvel, actuation, solver warm start): with
-    qpos and qvel alone the solver's warm start differs after a resume and runs drift."""
-    import mujoco
-
-    model, data = env._env.unwrapped.model, env.physics
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    state = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state, spec)
-    return state
-
-
-def _set_physics_state(env: AntDirectionEnv, state: np.ndarray) -> None:
-    import mujoco
-
-    model, data = env._env.unwrapped.model, env.physics
-    mujoco.mj_setState(model, data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
-    mujoco.mj_forward(model, data)
-
-
 def _state_dict(state: sac.TrainState) -> Any:
     return state.replace(key=jax.random.key_data(state.key))
 
@@ -145,11 +124,7 @@ def _save(out: Path, run: dict[str, Any], state: sac.TrainState, env: AntDirecti
         "step": run["step"],
         "size": run["size"],
         "rng": run["rng"].bit_generator.state,
-        "env_rng": env._rng.bit_generator.state,
-        "env_steps": env._steps,
-        "direction": env.direction.tolist(),
-        "physics": _physics_state(env).tolist(),
-        "episode_steps": env._env._elapsed_steps,
+        "env": env.snapshot(),
         "observation": run["obs"].tolist(),
     }
     save_checkpoint(out / "checkpoint.msgpack", _state_dict(state), meta)
@@ -165,12 +140,7 @@ def _restore(
         arrays = {k: saved[k] for k in saved.files}
     rng = np.random.default_rng()
     rng.bit_generator.state = meta["rng"]
-    env.reset()
-    env._rng.bit_generator.state = meta["env_rng"]
-    env._steps = meta["env_steps"]
-    env.direction = np.asarray(meta["direction"])
-    _set_physics_state(env, np.asarray(meta["physics"], np.float64))
-    env._env._elapsed_steps = meta["episode_steps"]
+    env.restore(meta["env"])
     return {
         "step": meta["step"],
         "size": meta["size"],
