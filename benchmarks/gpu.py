@@ -50,6 +50,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from throughput import forward_flops_per_state, layer_shapes, train_flops_per_sample
+
 PAPER = {
     "matmul": 8192,
     "states": 1_000_000,
@@ -78,8 +81,14 @@ def _timed(fn: Callable[[], Any]) -> float:
     return time.perf_counter() - start
 
 
-def _mlp_macs(sizes: tuple[int, ...]) -> int:
+def _macs(sizes: tuple[int, ...]) -> int:
     return sum(a * b for a, b in itertools.pairwise(sizes))
+
+
+def _train_flops(sizes: tuple[int, ...]) -> int:
+    """Forward + backward matmul FLOPs per sample of an MLP with these layer sizes (the
+    throughput benchmark's count: no gradient for the first layer's input)."""
+    return train_flops_per_sample(list(itertools.pairwise(sizes)))
 
 
 def matmul_peak(size: int) -> dict[str, float]:
@@ -112,16 +121,19 @@ def qrn_stages(sizes: dict[str, int], peak: float) -> list[dict[str, Any]]:
     states = rng.normal(size=(n, OBS_DIM)).astype(np.float32)
     labels = -rng.uniform(0, 300, size=n)
     config = QRNConfig(epochs=sizes["qrn_epochs"])
-    # every timed call runs after a call with the same shapes (so it is not paying compiles)
-    model = train_qrn(states, labels, QRNConfig(epochs=1), seed=1)
+    # every timed call runs after a call with the same config and shapes (the config is a
+    # static argument of the compiled epoch): the timed one pays no compile
+    model = train_qrn(states, labels, config, seed=1)
     fit_seconds = _timed(lambda: train_qrn(states, labels, config, seed=0).params)
     propose_labels(model, states, top_k=5)
     propose_seconds = _timed(lambda: propose_labels(model, states, top_k=5))
-    macs = _mlp_macs((OBS_DIM, *config.hidden, config.num_quantiles)) * config.members
+    shapes = layer_shapes(OBS_DIM, config)
     samples = (n // config.batch_size) * config.batch_size * config.epochs
+    fit_flops = train_flops_per_sample(shapes) * config.members * samples
+    propose_flops = forward_flops_per_state(shapes, config.members) * n
     return [
-        _stage("qrn_fit", fit_seconds, 6 * macs * samples, peak, states=n, epochs=config.epochs),
-        _stage("qrn_propose", propose_seconds, 2 * macs * n, peak, states=n),
+        _stage("qrn_fit", fit_seconds, fit_flops, peak, states=n, epochs=config.epochs),
+        _stage("qrn_propose", propose_seconds, propose_flops, peak, states=n),
     ]
 
 
@@ -136,8 +148,8 @@ def policy_stage(sizes: dict[str, int], peak: float) -> dict[str, Any]:
     config = PolicyConfig(hidden=(1024, 1024), epochs=1, batch_size=1024)
     train_policy(obs, actions, returns, config, seed=1)  # the same shapes: compiles
     seconds = _timed(lambda: train_policy(obs, actions, returns, config, seed=0).params)
-    macs = _mlp_macs((OBS_DIM + 1, 1024, 1024, 2 * ACT_DIM))
-    return _stage("policy_epoch", seconds, 6 * macs * n, peak, samples=n)
+    flops = _train_flops((OBS_DIM + 1, 1024, 1024, 2 * ACT_DIM)) * n
+    return _stage("policy_epoch", seconds, flops, peak, samples=n)
 
 
 def iql_stage(sizes: dict[str, int], peak: float) -> dict[str, Any]:
@@ -150,16 +162,15 @@ def iql_stage(sizes: dict[str, int], peak: float) -> dict[str, Any]:
     rewards, masks = -np.ones(n, np.float32), np.ones(n, np.float32)
     steps = sizes["iql_updates"]
     config = IQLConfig(steps=steps, chunk_steps=min(5000, steps))
-    chunk = IQLConfig(steps=config.chunk_steps, chunk_steps=config.chunk_steps)
-    train_iql(obs, actions, rewards, obs, masks, chunk, seed=1)  # one chunk: compiles
+    train_iql(obs, actions, rewards, obs, masks, config, seed=1)  # the same config: compiles
     seconds = _timed(lambda: train_iql(obs, actions, rewards, obs, masks, config, seed=0).params)
     hidden = config.hidden
-    actor = _mlp_macs((OBS_DIM, *hidden, ACT_DIM))
-    critic = 2 * _mlp_macs((OBS_DIM + ACT_DIM, *hidden, 1))
-    value = _mlp_macs((OBS_DIM, *hidden, 1))
-    # forward + backward for actor, critics and value; forwards of the target critic and of
-    # the value at s' (the critic's target)
-    per_sample = 6 * (actor + critic + value) + 2 * (critic + value)
+    actor, value = (OBS_DIM, *hidden, ACT_DIM), (OBS_DIM, *hidden, 1)
+    critic = (OBS_DIM + ACT_DIM, *hidden, 1)
+    # forward + backward for the actor, the twin critics and the value; forwards of the
+    # target critics and of the value at s' (the critic's target)
+    trained = _train_flops(actor) + 2 * _train_flops(critic) + _train_flops(value)
+    per_sample = trained + 2 * (2 * _macs(critic) + _macs(value))
     flops = per_sample * config.batch_size * steps
     return _stage("iql_updates", seconds, flops, peak, updates=steps, batch=config.batch_size)
 
