@@ -19,6 +19,17 @@ TINY_SETTINGS = (
 )
 
 
+def invoke(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """Run the CLI in-process; its stdout. Fails the test on a non-zero exit (with stderr)."""
+    from superb.pipeline.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    out, err = capsys.readouterr()
+    assert info.value.code in (0, None), err
+    return out
+
+
 def tiny_overrides(*settings: str) -> list[str]:
     """``--set S`` for each of :data:`TINY_SETTINGS` and then ``settings`` (later wins)."""
     return [arg for setting in (*TINY_SETTINGS, *settings) for arg in ("--set", setting)]

@@ -20,7 +20,7 @@ import pytest
 from superb.data.io import read_dataset
 from superb.errors import DataError
 from superb.pipeline.cli import main
-from tests.conftest import tiny_overrides
+from tests.conftest import invoke, tiny_overrides
 
 FIXTURES = Path(__file__).parent / "data" / "d4rl"
 EXPECTED = json.loads((FIXTURES / "EXPECTED.json").read_text())
@@ -43,14 +43,6 @@ def raw(path: Path) -> dict[str, np.ndarray]:
             )
         )
     return arrays
-
-
-def invoke(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    with pytest.raises(SystemExit) as info:
-        main(args)
-    out, err = capsys.readouterr()
-    assert info.value.code in (0, None), err
-    return out
 
 
 def fail(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:

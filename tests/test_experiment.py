@@ -15,7 +15,7 @@ import pytest
 
 from superb.data import Trajectories
 from superb.pipeline.cli import main
-from tests.conftest import tiny_overrides
+from tests.conftest import invoke, tiny_overrides
 
 TINY = tiny_overrides()
 DATASET = "pointmaze-medium-stitch-singletask"
@@ -48,14 +48,6 @@ def run_args(runs: Path) -> list[str]:
         "--quiet",
         *TINY,
     ]
-
-
-def invoke(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    with pytest.raises(SystemExit) as info:
-        main(args)
-    out, err = capsys.readouterr()
-    assert info.value.code in (0, None), err
-    return out
 
 
 def only_run(runs: Path) -> Path:

@@ -349,14 +349,13 @@ def test_converted_minari_dataset_recovers_its_evaluation_env(
 
     import minari
 
-    from superb.pipeline.cli import main
+    from tests.conftest import invoke
 
     monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
     out = tmp_path / "converted"
-    args = ["data", "convert", "pointmaze-medium-stitch-singletask", str(out), "--size", "600"]
-    with pytest.raises(SystemExit) as info:
-        main(args)
-    assert info.value.code in (0, None), capsys.readouterr().err
+    invoke(
+        ["data", "convert", "pointmaze-medium-stitch-singletask", str(out), "--size", "600"], capsys
+    )
     dataset_id = json.loads((out / "data" / "metadata.json").read_text())["dataset_id"]
     root = tmp_path / "minari"
     shutil.move(str(out), str(root / dataset_id))
