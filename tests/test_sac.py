@@ -254,3 +254,20 @@ def test_shipped_ant_controller_follows_directions_and_stays_upright() -> None:
         speed = (env.physics.qpos[:2] - start) @ direction / (steps * env.dt)
         env.close()
         assert speed > SHIPPED_MIN_SPEED, f"direction {k}: {speed:.2f} units/s"
+
+
+def test_controller_run_refuses_to_continue_with_other_settings(tmp_path) -> None:
+    """A checkpoint continues only under the plan and SAC settings it was made with."""
+    from superb.errors import SuperbError
+    from superb.pipeline.controller import ControllerPlan, train_controller
+
+    plan = ControllerPlan(
+        steps=300, seed_steps=300, chunk=150, checkpoint_every=150, eval_every=300, eval_steps=2
+    )
+    config = SACConfig(hidden=(8,), batch_size=16)
+    train_controller(tmp_path, plan, config, progress=False)
+    longer = ControllerPlan(**{**plan.__dict__, "steps": 600})
+    with pytest.raises(SuperbError, match=r"other settings \(plan\.steps\)"):
+        train_controller(tmp_path, longer, config, progress=False)
+    with pytest.raises(SuperbError, match=r"other settings \(sac\.hidden\)"):
+        train_controller(tmp_path, plan, SACConfig(hidden=(4,), batch_size=16), progress=False)

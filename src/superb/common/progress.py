@@ -30,5 +30,4 @@ def progress_bar(iterable: Iterable[Any] | None = None, **options: Any) -> Any:
         options.setdefault("mininterval", LOG_INTERVAL)
         options.setdefault("maxinterval", 2 * LOG_INTERVAL)
         options.setdefault("ascii", True)
-        options.setdefault("dynamic_ncols", False)
     return tqdm(iterable, **options)

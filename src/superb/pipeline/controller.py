@@ -126,14 +126,27 @@ def _save(out: Path, run: dict[str, Any], state: sac.TrainState, env: AntDirecti
         "rng": run["rng"].bit_generator.state,
         "env": env.snapshot(),
         "observation": run["obs"].tolist(),
+        "settings": run["settings"],
     }
     save_checkpoint(out / "checkpoint.msgpack", _state_dict(state), meta)
 
 
 def _restore(
-    out: Path, config: sac.SACConfig, template: sac.TrainState, env: AntDirectionEnv
+    out: Path, settings: dict[str, Any], template: sac.TrainState, env: AntDirectionEnv
 ) -> tuple[dict[str, Any], sac.TrainState]:
-    stored, meta = load_kind(out / "checkpoint.msgpack", CHECKPOINT_KIND)
+    path = out / "checkpoint.msgpack"
+    stored, meta = load_kind(path, CHECKPOINT_KIND)
+    if meta.get("settings") != settings:
+        changed = sorted(
+            f"{part}.{key}"
+            for part in ("plan", "sac")
+            for key in settings[part]
+            if (meta.get("settings") or {}).get(part, {}).get(key) != settings[part][key]
+        )
+        raise SuperbError(
+            f"{path}: holds a run with other settings ({', '.join(changed) or 'unknown'}); "
+            "continue it with the same options, or train into another --out"
+        )
     state = serialization.from_state_dict(_state_dict(template), stored)
     state = state.replace(key=jax.random.wrap_key_data(np.asarray(state.key)))
     with np.load(out / "buffer.npz") as saved:
@@ -189,11 +202,16 @@ def train_controller(
     out.mkdir(parents=True, exist_ok=True)
     env = AntDirectionEnv(seed=plan.seed)
     state = sac.create(config, CONTROLLER_INPUT_DIM, env.action_dim, plan.seed)
-    run: dict[str, Any] = {"buffer": _empty_buffer(plan.steps, env.action_dim)}
+    # JSON round trip: the settings compare equal to what a checkpoint stored
+    settings = json.loads(json.dumps({"plan": asdict(plan), "sac": config.to_json()}))
+    run: dict[str, Any] = {
+        "buffer": _empty_buffer(plan.steps, env.action_dim),
+        "settings": settings,
+    }
     start = time.perf_counter()
     previous_wall = 0.0
     if (out / "checkpoint.msgpack").exists():
-        restored, state = _restore(out, config, state, env)
+        restored, state = _restore(out, run["settings"], state, env)
         for key, values in restored.pop("loaded").items():
             run["buffer"][key][: len(values)] = values
         run.update(restored)
