@@ -11,6 +11,9 @@ with named groups, and the fields that follow from them. Names this project gene
 * ``antmaze-{medium,large,giant}-{stitch,navigate}[-singletask[-taskK]]``: the same procedure
   with the ant, steered by this project's SAC controller (shipped in the package, retrained by
   ``superb data train-controller ant``) towards the oracle's subgoals, action noise 0.2.
+* ``antmaze-{umaze,umaze-diverse,medium-play,medium-diverse,large-play,large-diverse}``: D4RL's
+  AntMaze procedure with the same controller (:mod:`superb.data.generators.d4rl_antmaze`), in
+  D4RL's file layout, evaluated by D4RL's v2 protocol; D4RL's reference scores.
 * ``maze2d-{umaze,medium,large}[-dense]``: the D4RL maze2d procedure in gymnasium-robotics'
   PointMaze; D4RL's reference scores.
 * ``{hopper,halfcheetah,walker2d}-random``: a uniform random policy in the MuJoCo v5 envs;
@@ -108,6 +111,12 @@ def _antmaze_generator(**kwargs: Any) -> dict[str, np.ndarray]:
     return generate_locomaze("ant", noise=ANT_ACTION_NOISE, **kwargs)
 
 
+def _d4rl_antmaze_generator(**kwargs: Any) -> dict[str, np.ndarray]:
+    from superb.data.generators.d4rl_antmaze import generate_d4rl_antmaze
+
+    return generate_d4rl_antmaze(**kwargs)
+
+
 def _maze2d_generator(**kwargs: Any) -> dict[str, np.ndarray]:
     from superb.data.generators.maze2d import generate_maze2d
 
@@ -124,6 +133,7 @@ def _locomotion_generator(**kwargs: Any) -> dict[str, np.ndarray]:
 GENERATORS: dict[str, tuple[Callable[..., dict[str, np.ndarray]], str]] = {
     "pointmaze": (_pointmaze_generator, ".npz"),
     "antmaze": (_antmaze_generator, ".npz"),
+    "d4rl_antmaze": (_d4rl_antmaze_generator, ".hdf5"),
     "maze2d": (_maze2d_generator, ".hdf5"),
     "locomotion": (_locomotion_generator, ".hdf5"),
 }
@@ -139,6 +149,14 @@ MAZE2D_SIZE = {"umaze": 1_000_000, "medium": 2_000_000, "large": 4_000_000}
 LOCOMOTION_ENV = {"hopper": "Hopper-v5", "halfcheetah": "HalfCheetah-v5", "walker2d": "Walker2d-v5"}
 POINTMAZE_EPISODE = {"stitch": 201, "navigate": 1001}
 LOCOMAZE_OBSERVATION_DIM = {"point": 2, "ant": 29}
+D4RL_ANTMAZE_TASKS = (
+    "umaze",
+    "umaze-diverse",
+    "medium-play",
+    "medium-diverse",
+    "large-play",
+    "large-diverse",
+)
 
 
 def _locomaze(body: str, g: dict[str, str]) -> dict[str, Any]:
@@ -254,28 +272,42 @@ def _d4rl_labels(family: str) -> dict[str, Any]:
     }
 
 
+def _d4rl_antmaze_env(maze: str) -> EnvSpec:
+    """D4RL's v2 evaluation protocol (superb.envs.d4rl_antmaze) for ``maze``."""
+    return EnvSpec(
+        f"d4rl-antmaze-{maze}",
+        ANTMAZE_EPISODE_STEPS[maze],
+        kwargs={"maze": maze},
+        success_key="success",
+        needs="ogbench",
+        builder="d4rl_antmaze",
+        observation_dim=29,
+    )
+
+
 def _d4rl_antmaze(g: dict[str, str], name: str) -> dict[str, Any]:
     folder, mazes, suffix = ANTMAZE_FILES[g["version"]]
     maze, _, kind = g["task"].partition("-")
     starts, goals = ANTMAZE_STARTS_GOALS[kind]
     file = f"Ant_maze_{mazes[maze]}_noisy_multistart_{starts}_multigoal_{goals}_sparse{suffix}.hdf5"
     fields = _d4rl_labels("antmaze") | _d4rl_paths(name, folder, file)
-    if g["version"] == "v2":  # D4RL's v2 evaluation protocol (superb.envs.d4rl_antmaze)
-        spec = EnvSpec(
-            f"d4rl-antmaze-{maze}",
-            ANTMAZE_EPISODE_STEPS[maze],
-            kwargs={"maze": maze},
-            success_key="success",
-            needs="ogbench",
-            builder="d4rl_antmaze",
-            observation_dim=29,
-        )
+    if g["version"] == "v2":
         fields |= {
-            "env": spec,
+            "env": _d4rl_antmaze_env(maze),
             "description": "D4RL dataset read from disk, evaluated by D4RL's AntMaze v2 "
             "protocol on OGBench's ant maze (D4RL's physics and layout)",
         }
     return fields
+
+
+def _d4rl_procedure_antmaze(g: dict[str, str], name: str) -> dict[str, Any]:
+    maze = g["task"].partition("-")[0]
+    return _d4rl_labels("antmaze") | {
+        "description": "D4RL-procedure AntMaze (the shipped SAC controller along D4RL's "
+        "waypoints, sampled actions + noise 0.2), evaluated by D4RL's v2 protocol",
+        "env": _d4rl_antmaze_env(maze),
+        "generator_kwargs": {"task": g["task"]},
+    }
 
 
 def _d4rl_maze2d(g: dict[str, str], name: str) -> dict[str, Any]:
@@ -334,6 +366,13 @@ FAMILIES: tuple[Family, ...] = (
         # OGBench's procedure with this project's controller; rewards success - 1 as above
         {"origin": "generated", "generator": "antmaze", "gamma": 0.997, "score": "success"},
         _antmaze,
+    ),
+    Family(
+        r"^antmaze-(?P<task>umaze|umaze-diverse|medium-play|medium-diverse|large-play"
+        r"|large-diverse)$",
+        # D4RL's procedure and file layout, made here; r - 1 and gamma 0.997 as the paper
+        {"origin": "generated", "generator": "d4rl_antmaze", "score": "d4rl"},
+        _d4rl_procedure_antmaze,
     ),
     Family(
         r"^maze2d-(?P<maze>umaze|medium|large)(?P<dense>-dense)?$",
@@ -409,6 +448,7 @@ def dataset_names() -> list[str]:
     for maze in ("medium", "large", "giant"):
         for kind in ("stitch", "navigate"):
             names += [f"antmaze-{maze}-{kind}", f"antmaze-{maze}-{kind}-singletask"]
+    names += [f"antmaze-{task}" for task in D4RL_ANTMAZE_TASKS]
     names += [f"maze2d-{m}{d}" for m in ("umaze", "medium", "large") for d in ("", "-dense")]
     names += [f"{e}-random" for e in ("hopper", "halfcheetah", "walker2d")]
     return names

@@ -2,7 +2,8 @@
 
 The ant's controller is trained with SAC (``superb data train-controller ant``,
 :mod:`superb.pipeline.controller`) and saved as its actor's parameters; collecting AntMaze data
-only needs the actor's deterministic action ``tanh(mean)``, which is a three-layer ReLU MLP.
+needs the actor's deterministic action ``tanh(mean)`` (OGBench's procedure) or a draw from its
+tanh-Gaussian (D4RL's), from a three-layer ReLU MLP.
 Running it in numpy keeps the data generators free of the learning code and of JAX.
 
 The shipped controller is ``assets/ant-controller.msgpack`` beside this module, with its
@@ -46,15 +47,29 @@ class Controller:
         self.act_dim = int(self.weights[-1].shape[1]) // 2
         if int(meta.get("obs_dim", self.obs_dim)) != self.obs_dim:
             raise DataError("obs_dim", "does not match the actor's input layer", str(path))
+        config = meta.get("config", {})
+        self.log_std_min = float(config.get("log_std_min", -5.0))
+        self.log_std_max = float(config.get("log_std_max", 2.0))
 
-    def __call__(self, inputs: Any) -> np.ndarray:
+    def _head(self, inputs: Any) -> np.ndarray:
         x = np.asarray(inputs, np.float64)
         if x.shape[-1] != self.obs_dim:
             raise ValueError(f"controller inputs need {self.obs_dim} features, got {x.shape}")
         for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
             x = np.maximum(x @ w + b, 0.0)
-        out = x @ self.weights[-1] + self.biases[-1]
-        return np.tanh(out[..., : self.act_dim])
+        return x @ self.weights[-1] + self.biases[-1]
+
+    def __call__(self, inputs: Any) -> np.ndarray:
+        return np.tanh(self._head(inputs)[..., : self.act_dim])
+
+    def sample(self, inputs: Any, rng: np.random.Generator) -> np.ndarray:
+        """A draw ``tanh(mean + std * N(0, 1))`` from the actor's tanh-Gaussian, its log-std
+        softly bounded as in training (:func:`superb.common.networks.bounded_log_std`)."""
+        out = self._head(inputs)
+        mean, raw = out[..., : self.act_dim], out[..., self.act_dim :]
+        low, high = self.log_std_min, self.log_std_max
+        log_std = low + np.logaddexp(0.0, (high - np.logaddexp(0.0, high - raw)) - low)
+        return np.tanh(mean + np.exp(log_std) * rng.standard_normal(mean.shape))
 
 
 def shipped_manifest() -> dict[str, Any]:
