@@ -2,10 +2,11 @@
 
 Run: ``.venv/bin/python benchmarks/generation.py [--quick] [--transitions N] [--workers W]``.
 After a warm-up call (imports), each generator runs once (env creation included) on ``N``
-transitions (default 20k, ``--quick`` 2k); the 1M pointmaze-medium-stitch time is extrapolated
-from the measured stitch rate. With ``--workers W > 1`` the stitch generator is also timed with
-W spawned processes (each pays about a second of start-up). Timings on a shared machine are
-noisy: other jobs compete for the same cores.
+transitions (default 20k, ``--quick`` 2k; the ant sets a quarter of that); the 1M
+pointmaze-medium-stitch time is extrapolated from the measured stitch rate. With
+``--workers W > 1`` the stitch generator is also timed with W spawned processes (each pays
+about a second of start-up). Timings on a shared machine are noisy: other jobs compete for
+the same cores.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from superb.data.generators import (
     generate_maze2d,
     generate_pointmaze,
 )
+from superb.data.generators.d4rl_antmaze import generate_d4rl_antmaze
+from superb.data.generators.pointmaze import ANT_ACTION_NOISE, generate_locomaze
 
 
 def rate(name: str, n: int, make: Callable[[], dict]) -> float:
@@ -61,6 +64,24 @@ def main() -> None:
         lambda: generate_maze2d("medium", n, 0, progress=False),
     )
     rate("hopper-random", n, lambda: generate_locomotion_random("hopper", n, 0, progress=False))
+    # The ant sets (the shipped controller): a quarter of n, they step about 3x slower.
+    ant = max(1_000, n // 4)
+    ogbench_ant = rate(
+        "antmaze-medium-stitch (OGBench)",
+        ant,
+        lambda: generate_locomaze(
+            "ant", "medium", "stitch", ant, 0, progress=False, noise=ANT_ACTION_NOISE
+        ),
+    )
+    d4rl_ant = rate(
+        "antmaze-medium-diverse (D4RL)",
+        ant,
+        lambda: generate_d4rl_antmaze("medium-diverse", ant, 0, progress=False),
+    )
+    print(
+        f"1M ant transitions: ~{1e6 / ogbench_ant / 60:.1f} min (OGBench procedure), "
+        f"~{1e6 / d4rl_ant / 60:.1f} min (D4RL procedure)"
+    )
     best = stitch
     if args.workers > 1:
         best = max(
