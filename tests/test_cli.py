@@ -195,7 +195,37 @@ def test_column_keys_parse_strictly() -> None:
             ("", "-keep-original", "-static", "-undiscounted"))]  # fmt: skip
     indices = [Column.parse(k).seed_index for k in keys]
     assert indices[:4] == [0, 1, 2, 3] and Column.parse("sb3").seed_index == 13
+    new = ["cql", "dt", "rvsr", *(f"dt-sb{n}" for n in range(1, 100))]
+    indices += [Column.parse(k).seed_index for k in new]
     assert len(set(indices)) == len(indices)
+
+
+def test_table_one_columns_parse_name_and_order() -> None:
+    """The rest of Table 1 (DT, RvS-R, CQL) and DT on SUPERB labels: keys round-trip, names,
+    the paper's order of the RvS family, and which columns need a SUPERB run."""
+    from superb.errors import SuperbError
+    from superb.pipeline.columns import Column, expand_methods
+
+    assert Column.parse("dt-sb2") == Column("dtsb", 2) and Column("dtsb", 2).key == "dt-sb2"
+    assert Column("dtsb", 2).name == "DT-SB(2)" and Column("rvsr").name == "RvS-R"
+    for bad in ("dt-sb", "dt-sb0", "dt-sb100", "dtsb2"):
+        with pytest.raises(SuperbError):
+            Column.parse(bad)
+    methods = ("iql", "cql", "superb", "rvs", "rvsr", "dt-superb", "dt", "pbc", "bc")
+    keys = [c.key for c in expand_methods(methods, (1, 2))]
+    assert keys == [
+        *("bc", "pbc", "dt", "rvsr", "rvs", "sb1", "sb2", "dt-sb1", "dt-sb2", "cql", "iql")
+    ]
+    assert [c.key for c in expand_methods(("dt-sb3", "rvs"), (1,))] == ["rvs", "dt-sb3"]
+    with pytest.raises(SuperbError, match="unknown method 'dt-sbx'"):
+        expand_methods(("dt-sbx",), (1,))
+    needs = {c.key: c.needs_superb for c in expand_methods(methods, (2,))}
+    assert needs == {
+        **{"bc": False, "pbc": False, "dt": True, "rvsr": False, "rvs": True},
+        **{"sb2": True, "dt-sb2": True, "cql": False, "iql": False},
+    }
+    assert Column("rvsr").conditioned and not Column("cql").conditioned
+    assert Column("dtsb", 3).label_iteration == 3 and Column("dt").label_iteration == 0
 
 
 def test_config_digest_survives_the_json_round_trip(tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -467,3 +468,78 @@ def test_unknown_logger_is_refused_before_anything_is_written(
     assert info.value.code == 2
     assert "--logger: unknown logger 'mlflow'" in capsys.readouterr().err
     assert not runs.exists()
+
+
+TINY_DT = [
+    *("--set", "dt.embed_dim=8", "--set", "dt.num_layers=1", "--set", "dt.context=4"),
+    *("--set", "dt.steps=20", "--set", "dt.chunk_steps=10", "--set", "dt.warmup_steps=5"),
+    *("--set", "dt.batch_size=8"),
+]
+
+
+def test_dt_and_rvsr_columns_train_on_their_labels(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """DT on the Monte-Carlo labels and on SB(1)'s, RvS-R on average rewards-to-go with raw
+    inputs and a constant target: the best average reward-to-go of the data (the point maze
+    has no reference scores), checked against a plain loop over the episodes."""
+    from superb.agents.dt import load_dt
+    from superb.agents.rvs import load_policy
+    from superb.envs import datasets
+
+    runs = tmp_path / "runs"
+    args = run_args(runs)
+    args[args.index("bc,pbc,rvs,superb")] = "dt-superb,rvsr,dt,rvs"
+    args[args.index("1,2")] = "1"
+    out = invoke([*args, *TINY_DT], capsys)
+    run_dir = only_run(runs)
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["columns"] == ["dt", "rvsr", "rvs", "dt-sb1"]
+    seed = run_dir / "seed-0"
+    for key in ("dt", "dt-sb1"):
+        model = load_dt(seed / f"policy-{key}.msgpack")
+        assert model.config.steps == 20 and model.config.context == 4
+        (record,) = results["records"][key]
+        assert record["last"]["episodes"] == 2 and record["last"]["epoch"] == 20
+    rvsr = load_policy(seed / "policy-rvsr.msgpack")
+    assert not rvsr.config.normalize_inputs and float(rvsr.ret_std) == 1.0
+    data, _ = datasets.load(DATASET, size=2000)
+    lengths = np.diff(data.episode_starts)
+    best = -np.inf
+    for lo, hi in zip(data.episode_starts[:-1], data.episode_starts[1:], strict=True):
+        for t in range(hi - lo):
+            best = max(best, data.rewards[lo + t : hi].sum() / (lengths.max() - t))
+    (record,) = results["records"]["rvsr"]
+    assert record["last"]["start_target"] == pytest.approx(best)
+    header = next(line for line in out.splitlines() if line.startswith("| task"))
+    assert all(name in header for name in ("DT", "RvS-R", "DT-SB(1)"))
+
+
+def test_cql_column_trains_with_corl_antmaze_rewards(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """CQL beside IQL: its own column and checkpoint, the run's label discount, and CORL's
+    sparse-task rewards 10 r - 5 (the point maze's success - 1 rewards are r - 1)."""
+    from superb.agents.cql import load_cql
+    from superb.envs import datasets
+    from superb.pipeline.stages import cql_rewards
+
+    runs = tmp_path / "runs"
+    args = run_args(runs)
+    args[args.index("bc,pbc,rvs,superb")] = "cql,bc"
+    tiny = ["cql.steps=20", "cql.chunk_steps=10", "cql.actor_hidden=[8]", "cql.critic_hidden=[8]"]
+    invoke([*args, *(a for t in tiny for a in ("--set", t))], capsys)
+    run_dir = only_run(runs)
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["columns"] == ["bc", "cql"]
+    model = load_cql(run_dir / "seed-0" / "policy-cql.msgpack")
+    assert model.config.discount == results["gamma"] == 0.997 and model.config.steps == 20
+    (record,) = results["records"]["cql"]
+    assert record["last"]["episodes"] == 2
+    data, _ = datasets.load(DATASET, size=2000)
+    assert np.isin(data.rewards, (-1.0, 0.0)).all()  # success - 1
+    # what cql_rewards reads of a stage's context
+    ctx = SimpleNamespace(spec=None, data=data, setup=SimpleNamespace(rewards=data.rewards))
+    np.testing.assert_allclose(cql_rewards(ctx), 10.0 * (data.rewards + 1.0) - 5.0)
+    dense = SimpleNamespace(spec=None, data=data, setup=SimpleNamespace(rewards=data.rewards / 2))
+    np.testing.assert_allclose(cql_rewards(dense), data.rewards / 2)  # not a sparse task

@@ -120,6 +120,26 @@ def test_inputs_on_any_scale_are_normalised(data, held_out):
     assert error.mean(axis=0).max() < 0.05, error.mean(axis=0)
 
 
+def test_raw_inputs_when_normalisation_is_off(data, held_out):
+    """RvS-R's setting: no statistics are applied (zero mean, unit std). On unit-scale inputs
+    (the return rescaled to u) the raw policy learns the rule; on the returns' raw scale, or
+    states at 1000 +- 100, it does not, where the normalised policy does (the test above)."""
+    s, a, g = data
+    hs, hg = held_out
+    raw = dataclasses.replace(TINY, normalize_inputs=False)
+    model = train_policy(s, a, _u(g), raw, seed=0)
+    np.testing.assert_array_equal(np.asarray(model.obs_mean), 0.0)
+    np.testing.assert_array_equal(np.asarray(model.obs_std), 1.0)
+    assert float(model.ret_mean) == 0.0 and float(model.ret_std) == 1.0
+    assert np.abs(act(model, hs, _u(hg)) - rule(hs, hg)).mean(axis=0).max() < 0.05
+    for states, labels, held in (
+        (s, g, (hs, hg)),
+        (1000 + 100 * s, _u(g), (1000 + 100 * hs, _u(hg))),
+    ):
+        off = train_policy(states, a, labels, raw, seed=0)
+        assert np.abs(act(off, *held) - rule(hs, hg)).mean() > 0.1
+
+
 def test_single_state_and_scalar_target(rvs_model, held_out):
     hs, hg = held_out
     batch = act(rvs_model, hs[:5], np.full(5, hg[0]))

@@ -7,7 +7,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from superb.core.returns import clip_labels, floor_value, return_to_go, transform_rewards
+from superb.core.returns import (
+    average_reward_to_go,
+    clip_labels,
+    floor_value,
+    return_to_go,
+    transform_rewards,
+)
 from superb.data import Trajectories
 from superb.errors import SuperbError
 from tests.conftest import random_dataset
@@ -38,6 +44,23 @@ def test_hand_computed_terminal_and_timeout() -> None:
     # terminal episode: 3; 2 + 0.5*3; 1 + 0.5*3.5 -- timeout: 5 + 0.5*(-10); 4 + 0.5*0
     np.testing.assert_allclose(labels, [2.75, 3.5, 3.0, 4.0, 0.0])
     np.testing.assert_allclose(return_to_go(data, 1.0), [6.0, 5.0, 3.0, 9.0, 5.0])
+
+
+def test_average_reward_to_go_worked_by_hand() -> None:
+    """RvS-R's label: reward-to-go over the steps left in the longest episode (here 3)."""
+    data = Trajectories.from_arrays(
+        observations=np.zeros((5, 1)),
+        actions=np.zeros(5),
+        rewards=np.array([1.0, 0.0, 1.0, 0.0, 2.0]),
+        terminals=np.array([0, 0, 1, 0, 0]),
+        timeouts=np.array([0, 0, 0, 0, 1]),
+    )
+    np.testing.assert_allclose(average_reward_to_go(data), [2 / 3, 1 / 2, 1 / 1, 2 / 3, 2 / 2])
+    np.testing.assert_allclose(
+        average_reward_to_go(data, rewards=np.ones(5)), [3 / 3, 2 / 2, 1 / 1, 2 / 3, 1 / 2]
+    )
+    with pytest.raises(SuperbError, match="rewards have 4 steps"):
+        average_reward_to_go(data, rewards=np.ones(4))
 
 
 def test_floor_is_the_value_of_never_reaching_the_goal() -> None:

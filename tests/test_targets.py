@@ -109,3 +109,14 @@ def test_initial_static_targets_rejects_bad_arguments() -> None:
         initial_static_targets(math.inf, 2)
     with pytest.raises(SuperbError):
         initial_static_targets(1.0, -1)
+
+
+def test_constant_target_never_moves() -> None:
+    """RvS-R's rule: the start value at every step, whatever the rewards."""
+    from superb.core.targets import TargetRule
+
+    rule = TargetRule("constant", value=0.25)
+    first = rule.initial(np.zeros((3, 2)))
+    np.testing.assert_array_equal(first, [0.25, 0.25, 0.25])
+    later = rule.update(first, np.zeros((3, 2)), np.array([1.0, -1.0, 5.0]))
+    np.testing.assert_array_equal(later, first)

@@ -9,7 +9,8 @@ One trainer covers the three policies of the paper's tables:
 
 Model (Appendix B.2, following Emmons et al. 2021): ReLU MLP, 2 x 1024 in the paper. Inputs
 are normalised by the mean and standard deviation of the training inputs (states, and the
-return label as a scalar); actions are not normalised.
+return label as a scalar); actions are not normalised. ``normalize_inputs=False`` feeds raw
+states and labels, as the published RvS-R does (the ``rvsr`` column).
 
 Action head. The mean is **linear** (no tanh): :func:`act` clips it to
 ``[-action_bound, action_bound]``. Dataset actions in the target environments are often
@@ -106,6 +107,7 @@ class PolicyConfig:
     log_std_min: float = -5.0
     log_std_max: float = 2.0
     action_bound: float | None = 1.0  # act() clips the mean to [-bound, bound]; None: no clip
+    normalize_inputs: bool = True  # False: raw states and labels (RvS-R as published)
 
     def __post_init__(self) -> None:
         hidden = self.hidden
@@ -123,8 +125,9 @@ class PolicyConfig:
                 raise SuperbError(f"policy {name} must be a positive int, got {value!r}")
         if self.loss not in LOSSES:
             raise SuperbError(f"policy loss must be one of {LOSSES}, got {self.loss!r}")
-        if not isinstance(self.conditioned, bool):
-            raise SuperbError(f"policy conditioned must be a bool, got {self.conditioned!r}")
+        for name in ("conditioned", "normalize_inputs"):
+            if not isinstance(getattr(self, name), bool):
+                raise SuperbError(f"policy {name} must be a bool, got {getattr(self, name)!r}")
         fraction = self.filter_top_fraction
         if fraction is not None and not (is_real(fraction) and 0 < fraction <= 1):
             raise SuperbError(f"policy filter_top_fraction must be in (0, 1], got {fraction!r}")
@@ -388,8 +391,12 @@ def train_policy(
         obs, acts, rets = obs[keep], acts[keep], rets[keep]
         n = obs.shape[0]
 
-    obs_mean, obs_std = mean_std(obs)
-    ret_mean, ret_std = mean_std(rets[:, None])
+    if config.normalize_inputs:
+        obs_mean, obs_std = mean_std(obs)
+        ret_mean, ret_std = mean_std(rets[:, None])
+    else:  # RvS-R as published: raw states and labels
+        obs_mean, obs_std = np.zeros(obs.shape[1]), np.ones(obs.shape[1])
+        ret_mean, ret_std = np.zeros(1), np.ones(1)
     stats = {
         "obs_mean": jnp.asarray(obs_mean, jnp.float32),
         "obs_std": jnp.asarray(obs_std, jnp.float32),

@@ -25,6 +25,7 @@ from superb.errors import SuperbError
 
 __all__ = [
     "REWARD_TRANSFORMS",
+    "average_reward_to_go",
     "backward_induction",
     "clip_labels",
     "floor_value",
@@ -193,6 +194,20 @@ def return_to_go(
     tails = np.where(data.timeouts, timeout_value, 0.0)
     no_proposals = np.full(data.num_steps, -np.inf)
     return backward_induction(rewards, no_proposals, data.is_last, tails, gamma)
+
+
+def average_reward_to_go(data: Trajectories, rewards: np.ndarray | None = None) -> np.ndarray:
+    """RvS-R's label (Emmons et al. 2021): the undiscounted reward-to-go of each step divided by
+    the steps left in the longest episode, ``sum_{k >= t} r_k / (H - t)``, with ``t`` the step's
+    index in its episode and ``H`` the dataset's longest episode (float64)."""
+    rewards = data.rewards if rewards is None else np.asarray(rewards, np.float64)
+    if len(rewards) != data.num_steps:
+        raise SuperbError(f"rewards have {len(rewards)} steps, the dataset {data.num_steps}")
+    to_go = return_to_go(data, 1.0, rewards=rewards)
+    starts = np.asarray(data.episode_starts)
+    lengths = np.diff(starts)
+    elapsed = np.arange(data.num_steps) - np.repeat(starts[:-1], lengths)
+    return to_go / (int(lengths.max()) - elapsed)
 
 
 def clip_labels(labels: np.ndarray, low: float = -np.inf, high: float = np.inf) -> np.ndarray:

@@ -8,6 +8,8 @@ the same ensemble aggregation and top-k average as the SUPERB label proposals.
 
 Static (the usual RvS / Decision-Transformer practice): pick ``g_0`` once, then after each
 reward ``r_t`` condition on what is left of it, ``g_{t+1} = (g_t - r_t) / gamma``.
+
+Constant (RvS-R's average reward-to-go target): the same ``g_0`` at every step.
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def static_target_update(targets: np.ndarray, rewards: np.ndarray, gamma: float)
 class TargetRule:
     """How the conditioning return is chosen during an episode (None for BC)."""
 
-    kind: str  # "dynamic" | "static" | "none"
+    kind: str  # "dynamic" | "static" | "constant" | "none"
     model: Any = None  # QRNModel for dynamic targets
     delta: float = 0.0
     aggregate: str = "mean"
@@ -86,7 +88,7 @@ class TargetRule:
     def initial(self, observations: np.ndarray) -> np.ndarray | None:
         if self.kind == "none":
             return None
-        if self.kind == "static":
+        if self.kind in ("static", "constant"):
             return self._clip(np.full(len(observations), float(self.value)))
         return self._dynamic(observations)
 
@@ -98,6 +100,8 @@ class TargetRule:
     ) -> np.ndarray | None:
         if self.kind == "none" or targets is None:
             return None
+        if self.kind == "constant":
+            return np.asarray(targets, dtype=np.float64)
         if self.kind == "static":
             return self._clip(
                 static_target_update(

@@ -3,7 +3,9 @@
 A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and relabelling),
 ``qrn`` (:class:`superb.core.qrn.QRNConfig`), ``augment`` (the SUPERB loop), ``policy``
 (:class:`superb.agents.rvs.PolicyConfig`), ``targets`` (evaluation targets) and ``iql``
-(:class:`superb.agents.iql.IQLConfig`, the value-based baseline column). Presets:
+(:class:`superb.agents.iql.IQLConfig`, the value-based baseline column), ``dt``
+(:class:`superb.agents.dt.DTConfig`, the Decision Transformer columns) and ``cql``
+(:class:`superb.agents.cql.CQLConfig`). Presets:
 
 ``paper-antmaze``
     Appendix B with the AntMaze values: r - 1 rewards, gamma 0.997, the paper's end-of-episode
@@ -33,6 +35,8 @@ import typing
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from superb.agents.cql import CQLConfig, cql_preset
+from superb.agents.dt import DTConfig, dt_preset
 from superb.agents.iql import IQLConfig, iql_preset
 from superb.agents.rvs import PolicyConfig
 from superb.core.augment import END_RULES
@@ -135,9 +139,17 @@ class TargetConfig:
     aggregate: str = "mean"
     static_value: float | None = None  # static rule's start target; None: the largest label
     clip: bool = False  # clip targets to the feasible returns [floor, ceiling] every step
+    # RvS-R's constant target: this fraction of the way from the worst to the best average
+    # reward-to-go (D4RL's reference returns per step where the dataset has them, else the
+    # data's own range), as Emmons et al.'s "reward fraction"
+    rvsr_fraction: float = 1.0
 
     def __post_init__(self) -> None:
         _choice("targets", "rule", self.rule, TARGET_RULES)
+        if not (isinstance(self.rvsr_fraction, int | float) and math.isfinite(self.rvsr_fraction)):
+            raise SuperbError(
+                f"targets.rvsr_fraction must be a finite number, got {self.rvsr_fraction!r}"
+            )
         _choice("targets", "aggregate", self.aggregate, AGGREGATES)
         if not isinstance(self.top_k, int) or self.top_k < 1:
             raise SuperbError(f"targets.top_k must be an int >= 1, got {self.top_k!r}")
@@ -169,6 +181,8 @@ class SuperbConfig:
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     targets: TargetConfig = field(default_factory=TargetConfig)
     iql: IQLConfig = field(default_factory=lambda: iql_preset("quick"))  # the IQL column
+    dt: DTConfig = field(default_factory=lambda: _maze_dt("quick"))  # the DT columns
+    cql: CQLConfig = field(default_factory=lambda: cql_preset("quick"))  # the CQL column
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
 
 
@@ -186,6 +200,16 @@ def check_consistent(config: SuperbConfig) -> SuperbConfig:
     return config
 
 
+# The maze presets' labels are r - 1 discounted at 0.997, in [-333, 0]: DT multiplies its
+# return tokens by 3e-3 to bring them to [-1, 0] (CORL's AntMaze DT reads raw 0/1 rewards at
+# scale 1, the same range).
+MAZE_DT_REWARD_SCALE = 3e-3
+
+
+def _maze_dt(name: str) -> DTConfig:
+    return replace(dt_preset(name), reward_scale=MAZE_DT_REWARD_SCALE)
+
+
 def _paper_antmaze() -> SuperbConfig:
     return SuperbConfig(
         labels=LabelConfig(gamma=0.997, reward_transform="antmaze", end_rule="paper"),
@@ -194,6 +218,8 @@ def _paper_antmaze() -> SuperbConfig:
         policy=PolicyConfig(hidden=(1024, 1024), epochs=100),
         targets=TargetConfig(rule="dynamic", aggregate="mean", top_k=5),
         iql=iql_preset("paper"),
+        dt=_maze_dt("paper-antmaze"),
+        cql=cql_preset("paper"),
     )
 
 
@@ -207,6 +233,8 @@ def _paper_gym() -> SuperbConfig:
         policy=PolicyConfig(hidden=(1024, 1024), epochs=400),
         targets=TargetConfig(rule="dynamic", aggregate="min", top_k=5),
         iql=iql_preset("paper-locomotion"),
+        dt=dt_preset("paper-locomotion"),
+        cql=cql_preset("paper-locomotion"),
     )
 
 

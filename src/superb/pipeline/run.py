@@ -43,10 +43,11 @@ from superb.pipeline.plan import RunPlan
 from superb.pipeline.rundir import save_run_config
 from superb.pipeline.stages import (
     Context,
-    iql_stage,
+    dt_stage,
     policy_stage,
     resolve_labels,
     superb_stage,
+    value_stage,
 )
 
 __all__ = ["Inputs", "prepare_inputs", "run_experiment"]
@@ -101,8 +102,8 @@ def _label_runs(ctx: Context, seed: int, cols: list[Column]) -> dict[str, Superb
     ``""`` (RvS, SB(n) and its keep-original and static variants) and ``"undiscounted"``.
     With SB(auto) the run stops once its rule has chosen and every fixed SB(n) has labels."""
     runs = {}
-    for source in sorted({c.label_source for c in cols if c.conditioned}):
-        conditioned = [c for c in cols if c.conditioned and c.label_source == source]
+    for source in sorted({c.label_source for c in cols if c.needs_superb}):
+        conditioned = [c for c in cols if c.needs_superb and c.label_source == source]
         top = max(c.label_iteration for c in conditioned)
         stop = None
         if auto := [c for c in conditioned if c.kind == "auto"]:
@@ -179,13 +180,16 @@ def run_experiment(
                 label_stats[seed] = list(runs[""].statistics)
             for column in cols:
                 log.info("seed %d: %s", seed, column.name)
-                if column.kind == "iql":
-                    records[column.key][seed] = iql_stage(ctx, seed)
+                if column.kind in ("iql", "cql"):
+                    records[column.key][seed] = value_stage(ctx, seed, column.kind)
                 elif column.kind == "auto":
                     superb = runs[column.label_source]
                     records[column.key][seed] = _auto_record(ctx, seed, column, superb, records)
+                elif column.kind in ("dt", "dtsb"):
+                    superb = runs[column.label_source]
+                    records[column.key][seed] = dt_stage(ctx, seed, column, superb)
                 else:
-                    superb = runs[column.label_source] if column.conditioned else None
+                    superb = runs[column.label_source] if column.needs_superb else None
                     records[column.key][seed] = policy_stage(ctx, seed, column, superb)
     finally:
         metrics.close()

@@ -32,11 +32,12 @@ from superb.pipeline.plan import RunPlan
 __all__ = [
     "Context",
     "configured_superb",
-    "iql_stage",
+    "dt_stage",
     "policy_stage",
     "resolve_labels",
     "superb_stage",
     "trajectory_scores",
+    "value_stage",
 ]
 
 log = logging.getLogger("superb")
@@ -338,7 +339,7 @@ def _finished(ctx: Context, seed: int, column: Column, load: Callable[[Path], An
 def policy_stage(
     ctx: Context, seed: int, column: Column, superb: SuperbResult | None
 ) -> dict[str, Any]:
-    """Train one RvS-family column (BC, %BC, RvS, SB(n) and its variants) with periodic
+    """Train one RvS-family column (BC, %BC, RvS-R, RvS, SB(n) and its variants) with periodic
     evaluation; its record of evaluations."""
     from superb.agents.rvs import act, load_policy, sample_actions, save_policy, train_policy
     from superb.core.augment import policy_training_labels
@@ -351,12 +352,15 @@ def policy_stage(
         ctx.config.policy,
         conditioned=column.conditioned,
         filter_top_fraction=ctx.plan.pbc_fraction if column.kind == "pbc" else None,
+        normalize_inputs=ctx.config.policy.normalize_inputs and column.kind != "rvsr",
     )
     evaluate = _evaluator(ctx, seed)
     steps = np.arange(ctx.data.num_steps)
     labels = None
     targets: Any = NO_TARGETS
-    if column.conditioned:
+    if column.kind == "rvsr":
+        labels, targets = rvsr_labels_and_target(ctx)
+    elif column.conditioned:
         assert superb is not None
         keep = column.variant == "keep-original" or ctx.config.augment.keep_original
         steps, labels = policy_training_labels(superb, column.label_iteration, keep)
@@ -416,6 +420,58 @@ def policy_stage(
     return record
 
 
+def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> dict[str, Any]:
+    """Train a Decision Transformer column: ``dt`` on the Monte-Carlo labels, ``dt-sbN`` on
+    SB(N)'s, each evaluated with the target rule of the RvS column on the same labels (the
+    dynamic targets of that iteration's return model, or the static rule). DT's actions are
+    deterministic (its tanh head; ``evaluation.actions`` does not apply), and it is evaluated
+    once, after its last update (``--eval-every`` counts RvS epochs)."""
+    from superb.agents.dt import DTPolicy, load_dt, save_dt, train_dt
+
+    if (record := _finished(ctx, seed, column, load_dt)) is not None:
+        return record
+    folder = _seed_dir(ctx, seed)
+    n = column.label_iteration
+    start = time.perf_counter()
+    model = train_dt(
+        ctx.data,
+        superb.labels[n],
+        ctx.config.dt,
+        stage_seed(seed, 30, column.seed_index),
+        progress=ctx.progress,
+        log=_train_logger(ctx, seed, column.key),
+    )
+    evaluations: list[dict[str, Any]] = []
+    if (evaluate := _evaluator(ctx, seed)) is not None:
+        targets = _target_rule(ctx, superb.setup, superb.models[n], superb.labels[n], False)
+        summary = evaluate(DTPolicy(model, ctx.plan.eval_episodes), targets)
+        record = {"seed": seed, "column": column.key, "epoch": ctx.config.dt.steps, **summary}
+        evaluations.append(record)
+        ctx.metrics.add(record)
+    save_dt(folder / f"policy-{column.key}.msgpack", model, {"column": column.key, "seed": seed})
+    record = _column_record(column, seed, evaluations, time.perf_counter() - start)
+    write_text(folder / f"{column.key}.json", jsonio.dumps(record, indent=1))
+    ctx.metrics.flush()
+    return record
+
+
+def rvsr_labels_and_target(ctx: Context) -> tuple[np.ndarray, TargetRule]:
+    """RvS-R's labels and target (Emmons et al. 2021): the average reward-to-go of the stored
+    rewards, and a constant target ``targets.rvsr_fraction`` of the way from the worst to the
+    best average reward: D4RL's reference returns per step of the evaluation episode where the
+    dataset has them (their "of expert"), else the labels' own range ("of demos")."""
+    from superb.core.returns import average_reward_to_go
+
+    labels = average_reward_to_go(ctx.data)
+    spec = ctx.spec
+    if spec is not None and spec.ref_scores is not None and spec.env is not None:
+        low, high = (ref / spec.env.max_episode_steps for ref in spec.ref_scores)
+    else:
+        low, high = float(labels.min()), float(labels.max())
+    value = low + (high - low) * ctx.config.targets.rvsr_fraction
+    return labels, TargetRule("constant", value=value)
+
+
 def iql_rewards(ctx: Context) -> np.ndarray:
     """The IQL column's rewards: the labels' (after the dataset's reward transform), or for
     Gym locomotion data IQL's own scaling, x 1000 / (max - min trajectory return)."""
@@ -426,28 +482,50 @@ def iql_rewards(ctx: Context) -> np.ndarray:
     return ctx.setup.rewards
 
 
-def iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
-    from superb.agents.iql import act as iql_act
-    from superb.agents.iql import load_iql, save_iql, train_iql_on, with_run_discount
-    from superb.agents.iql import sample_actions as iql_sample
+def cql_rewards(ctx: Context) -> np.ndarray:
+    """The CQL column's rewards: CORL's AntMaze shaping ``10 r - 5`` of the raw 0/1 rewards
+    for sparse goal tasks (labels' rewards in {-1, 0}, i.e. r - 1), else the labels' own."""
+    from superb.agents.cql import antmaze_rewards
+
+    rewards = iql_rewards(ctx)
+    if np.isin(rewards, (-1.0, 0.0)).all():
+        return antmaze_rewards(rewards + 1.0)
+    return rewards
+
+
+def _value_agent(ctx: Context, kind: str) -> tuple[Any, Any, np.ndarray, int]:
+    """The module, config (discount resolved), rewards and stage number of IQL or CQL."""
+    if kind == "iql":
+        from superb.agents import iql
+
+        return iql, iql.with_run_discount(ctx.config.iql, ctx.setup.gamma), iql_rewards(ctx), 40
+    from superb.agents import cql
+
+    return cql, cql.with_run_discount(ctx.config.cql, ctx.setup.gamma), cql_rewards(ctx), 41
+
+
+def value_stage(ctx: Context, seed: int, kind: str = "iql") -> dict[str, Any]:
+    """Train and evaluate a value-based column, IQL or CQL (``kind``); its record. Their
+    discount ``None`` is the labels' (quick presets)."""
     from superb.envs.evaluate import NO_TARGETS
 
-    column = Column("iql")
-    if (record := _finished(ctx, seed, column, load_iql)) is not None:
+    agent, config, rewards, stage = _value_agent(ctx, kind)
+    load, save = getattr(agent, f"load_{kind}"), getattr(agent, f"save_{kind}")
+    column = Column(kind)
+    if (record := _finished(ctx, seed, column, load)) is not None:
         return record
     folder = _seed_dir(ctx, seed)
     start = time.perf_counter()
-    # discount None = the labels' (quick preset)
-    config = with_run_discount(ctx.config.iql, ctx.setup.gamma)
-    model = train_iql_on(
+    train_on = getattr(agent, f"train_{kind}_on")
+    model = train_on(
         ctx.data,
         config,
-        stage_seed(seed, 40),
-        rewards=iql_rewards(ctx),
+        stage_seed(seed, stage),
+        rewards=rewards,
         progress=ctx.progress,
         log=_train_logger(ctx, seed, column.key),
     )
-    save_iql(folder / "policy-iql.msgpack", model, {"column": "iql", "seed": seed})
+    save(folder / f"policy-{kind}.msgpack", model, {"column": kind, "seed": seed})
     evaluations = []
     evaluate = _evaluator(ctx, seed)
     if evaluate is not None:
@@ -455,14 +533,14 @@ def iql_stage(ctx: Context, seed: int) -> dict[str, Any]:
             ctx,
             seed,
             column,
-            lambda o, g: iql_act(model, o),
-            lambda o, g, noise: iql_sample(model, o, noise),
+            lambda o, g: agent.act(model, o),
+            lambda o, g, noise: agent.sample_actions(model, o, noise),
         )
         summary = evaluate(actions, NO_TARGETS)
-        record = {"seed": seed, "column": "iql", "epoch": config.steps, **summary}
+        record = {"seed": seed, "column": kind, "epoch": config.steps, **summary}
         evaluations.append(record)
         ctx.metrics.add(record)
     result = _column_record(column, seed, evaluations, time.perf_counter() - start)
-    write_text(folder / "iql.json", jsonio.dumps(result, indent=1))
+    write_text(folder / f"{kind}.json", jsonio.dumps(result, indent=1))
     ctx.metrics.flush()
     return result
