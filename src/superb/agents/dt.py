@@ -90,13 +90,18 @@ import numpy as np
 import optax
 from flax import struct
 
-from superb.common.checkpoint import load_model_file, read_user_metadata, save_model_file
+from superb.common.checkpoint import (
+    load_history,
+    load_model_file,
+    read_user_metadata,
+    save_model_file,
+)
 from superb.common.checks import finite_float_array, is_int, is_real
 from superb.common.normalization import mean_std
 from superb.common.progress import progress_bar
 from superb.common.training import scan_updates
 from superb.data import Trajectories
-from superb.errors import DataError, SuperbError
+from superb.errors import SuperbError
 
 __all__ = [
     "CHECKPOINT_KIND",
@@ -828,8 +833,5 @@ def _checkpoint_shapes(config: DTConfig, obs_dim: int, act_dim: int) -> dict[str
 def load_dt(path: str | os.PathLike[str]) -> DTModel:
     """Read a model written by :func:`save_dt`; the file holds everything needed."""
     state, config, arrays = load_model_file(path, CHECKPOINT_KIND, DTConfig, _checkpoint_shapes)
-    raw_history = state.get("history")
-    if not isinstance(raw_history, dict) or set(raw_history) != {*HISTORY_KEYS, "step"}:
-        raise DataError("history", "missing or with unexpected keys", str(path))
-    history = {key: jnp.asarray(np.asarray(raw_history[key])) for key in raw_history}
+    history = load_history(state, HISTORY_KEYS, path)
     return DTModel(history=history, config=config, **arrays)

@@ -87,17 +87,23 @@ import optax
 from flax import struct
 
 from superb.common.checkpoint import (
+    load_history,
     load_model_file,
     read_user_metadata,
     save_model_file,
 )
-from superb.common.checks import finite_float_array, is_int, is_real, observation_batch
+from superb.common.checks import (
+    is_int,
+    is_real,
+    observation_batch,
+    transition_batch,
+)
 from superb.common.networks import MLP, ORTHOGONAL, gaussian_log_prob, sample_gaussian
 from superb.common.normalization import mean_std
 from superb.common.progress import progress_bar
 from superb.common.training import scan_updates
 from superb.data import Trajectories
-from superb.errors import DataError, SuperbError
+from superb.errors import SuperbError
 
 __all__ = [
     "HISTORY_KEYS",
@@ -565,21 +571,10 @@ def train_iql(
             "iql discount is None (the run's label discount): resolve it first with "
             "with_run_discount(config, gamma), or set iql.discount"
         )
-    obs = finite_float_array("observations", observations, 2)
-    next_obs = finite_float_array("next_observations", next_observations, 2)
-    acts = finite_float_array("actions", actions, 2)
-    rews = finite_float_array("rewards", rewards, 1)
+    obs, acts, rews, next_obs = transition_batch(
+        "iql", observations, actions, rewards, next_observations, _ACTION_SLACK
+    )
     n = obs.shape[0]
-    if n == 0 or obs.shape[1] == 0 or acts.shape[1] == 0:
-        raise SuperbError(f"empty training data: observations {obs.shape}, actions {acts.shape}")
-    for name, array in (("next_observations", next_obs), ("actions", acts), ("rewards", rews)):
-        if array.shape[0] != n:
-            raise SuperbError(f"{name} has {array.shape[0]} rows, observations {n}")
-    if next_obs.shape != obs.shape:
-        raise SuperbError(f"next_observations {next_obs.shape} must match observations {obs.shape}")
-    bound = float(np.abs(acts).max())
-    if bound > 1.0 + _ACTION_SLACK:
-        raise SuperbError(f"iql actions must lie in [-1, 1], found |a| up to {bound:.6g}")
     mask = _as_masks(masks, n)
 
     obs_mean, obs_std = _normalisation(obs, config.normalize_observations)
@@ -653,17 +648,13 @@ def train_iql_on(
     """
     if not isinstance(data, Trajectories):
         raise SuperbError(f"data must be a Trajectories, got {type(data).__name__}")
-    actions = np.asarray(data.actions)
-    if actions.ndim == 1:
-        actions = actions[:, None]
-    observations = np.asarray(data.observations).reshape(data.num_steps, -1)
-    successors = np.asarray(data.successor_observations()).reshape(data.num_steps, -1)
+    observations, actions, successors, masks = data.transition_arrays()
     return train_iql(
         observations,
         actions,
         data.rewards if rewards is None else rewards,
         successors,
-        ~np.asarray(data.terminals),
+        masks,
         config,
         seed,
         progress=progress,
@@ -778,8 +769,5 @@ def _checkpoint_shapes(config: IQLConfig, obs_dim: int, act_dim: int) -> dict[st
 def load_iql(path: str | os.PathLike[str]) -> IQLModel:
     """Read a model written by :func:`save_iql`; the file holds everything needed."""
     state, config, arrays = load_model_file(path, CHECKPOINT_KIND, IQLConfig, _checkpoint_shapes)
-    raw_history = state.get("history")
-    if not isinstance(raw_history, dict) or set(raw_history) != {*HISTORY_KEYS, "step"}:
-        raise DataError("history", "missing or with unexpected keys", str(path))
-    history = {key: jnp.asarray(np.asarray(raw_history[key])) for key in raw_history}
+    history = load_history(state, HISTORY_KEYS, path)
     return IQLModel(history=history, config=config, **arrays)

@@ -20,6 +20,7 @@ from superb.errors import DataError, SuperbError
 __all__ = [
     "checked_float32",
     "load_checkpoint",
+    "load_history",
     "load_kind",
     "load_model_file",
     "read_user_metadata",
@@ -175,3 +176,16 @@ def read_user_metadata(path: str | os.PathLike[str], kind: str) -> dict[str, Any
     """The caller's metadata stored by :func:`save_model_file`."""
     user = load_kind(path, kind)[1].get("user", {})
     return user if isinstance(user, dict) else {}
+
+
+def load_history(
+    state: dict[str, Any], keys: tuple[str, ...], path: str | os.PathLike[str]
+) -> dict[str, Any]:
+    """A learner's training history from its checkpoint ``state``: exactly ``keys`` and
+    ``"step"``, as JAX arrays; :class:`DataError` naming the file otherwise."""
+    import jax.numpy as jnp
+
+    raw = state.get("history")
+    if not isinstance(raw, dict) or set(raw) != {*keys, "step"}:
+        raise DataError("history", "missing or with unexpected keys", str(path))
+    return {key: jnp.asarray(np.asarray(raw[key])) for key in raw}

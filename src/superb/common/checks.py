@@ -48,3 +48,32 @@ def observation_batch(observations: Any, obs_dim: int) -> tuple[np.ndarray, bool
             f"observations must have shape (batch, {obs_dim}), got {np.shape(observations)}"
         )
     return obs, single
+
+
+def transition_batch(
+    learner: str,
+    observations: Any,
+    actions: Any,
+    rewards: Any,
+    next_observations: Any,
+    action_slack: float = 1e-4,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Transitions ``(s, a, r, s')`` as float64 arrays when they are finite, of one length,
+    with ``s'`` shaped like ``s`` and actions in [-1, 1] (up to ``action_slack``); a one-line
+    :class:`SuperbError` naming the ``learner`` and the array otherwise."""
+    obs = finite_float_array("observations", observations, 2)
+    next_obs = finite_float_array("next_observations", next_observations, 2)
+    acts = finite_float_array("actions", actions, 2)
+    rews = finite_float_array("rewards", rewards, 1)
+    n = obs.shape[0]
+    if n == 0 or obs.shape[1] == 0 or acts.shape[1] == 0:
+        raise SuperbError(f"empty training data: observations {obs.shape}, actions {acts.shape}")
+    for name, array in (("next_observations", next_obs), ("actions", acts), ("rewards", rews)):
+        if array.shape[0] != n:
+            raise SuperbError(f"{name} has {array.shape[0]} rows, observations {n}")
+    if next_obs.shape != obs.shape:
+        raise SuperbError(f"next_observations {next_obs.shape} must match observations {obs.shape}")
+    bound = float(np.abs(acts).max())
+    if bound > 1.0 + action_slack:
+        raise SuperbError(f"{learner} actions must lie in [-1, 1], found |a| up to {bound:.6g}")
+    return obs, acts, rews, next_obs

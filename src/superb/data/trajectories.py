@@ -305,6 +305,17 @@ class Trajectories:
             successors[last] = self.observations[last]
         return successors
 
+    def transition_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(observations, actions, successors, masks)`` as value-based learners take them:
+        observations and successors flattened to (N, obs_dim), actions to (N, act_dim), and
+        the bootstrap masks ``~terminals`` (a timeout bootstraps from its successor)."""
+        actions = np.asarray(self.actions)
+        if actions.ndim == 1:
+            actions = actions[:, None]
+        observations = np.asarray(self.observations).reshape(self.num_steps, -1)
+        successors = np.asarray(self.successor_observations()).reshape(self.num_steps, -1)
+        return observations, actions, successors, ~np.asarray(self.terminals)
+
     # ----------------------------------------------------------------- transforms
     def with_metadata(self, **facts: Any) -> Trajectories:
         """The same data with ``facts`` added to its metadata."""

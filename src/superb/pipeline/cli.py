@@ -793,16 +793,25 @@ def report(
     paper: Annotated[
         bool, typer.Option("--paper", help="Print the paper's Table-1 rows beside ours.")
     ] = False,
+    bootstrap_reps: Annotated[
+        int,
+        typer.Option(
+            min=1, help="Bootstrap resamples for the aggregates' confidence intervals (rliable)."
+        ),
+    ] = 2000,
 ) -> None:
-    """A Table-1 style Markdown table over runs, and the plots as PNG."""
+    """A Table-1 style Markdown table over runs, rliable's aggregates over datasets and seeds,
+    and the plots as PNG."""
     from superb.pipeline.paper_table1 import paper_table
     from superb.pipeline.report import (
+        aggregate_table,
         auto_table,
         diagnostics_table,
         load_results,
         plot_all,
         results_table,
     )
+    from superb.pipeline.statistics import aggregate_metrics
 
     results = [load_results(d) for d in run_dirs]
     typer.echo(results_table(results))
@@ -815,7 +824,10 @@ def report(
             if extra:
                 typer.echo("")
                 typer.echo(extra)
-    for path in plot_all(list(run_dirs), out or (run_dirs[0] / "plots")):
+    stats = aggregate_metrics(results, reps=bootstrap_reps)
+    typer.echo("")
+    typer.echo(aggregate_table(stats))
+    for path in plot_all(list(run_dirs), out or (run_dirs[0] / "plots"), stats=stats):
         typer.echo(f"plot: {path}")
 
 

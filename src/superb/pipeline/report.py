@@ -4,7 +4,9 @@ Table cells are ``mean ± std`` over seeds of the last evaluation, with the best
 during training in brackets. Scores are D4RL normalized scores, or success rates in percent
 for the locally generated single-task mazes; the final distance to the goal (mazes) is given
 in a second table because success over a few episodes of a deterministic policy is often
-all-or-nothing.
+all-or-nothing. After them, rliable's aggregates over datasets and seeds (mean, median, IQM,
+optimality gap, probabilities of improvement: :mod:`superb.pipeline.statistics`) with their
+interval plot and performance profiles.
 """
 
 from __future__ import annotations
@@ -18,8 +20,22 @@ from superb.common.atomic import atomic_path
 from superb.common.jsonio import read_json
 from superb.common.tables import markdown_table
 from superb.pipeline.columns import Column
+from superb.pipeline.statistics import (
+    METRICS,
+    Aggregate,
+    performance_profiles,
+)
 
-__all__ = ["auto_table", "diagnostics_table", "load_results", "plot_all", "results_table"]
+__all__ = [
+    "aggregate_table",
+    "auto_table",
+    "diagnostics_table",
+    "load_results",
+    "plot_aggregate",
+    "plot_all",
+    "plot_profiles",
+    "results_table",
+]
 
 
 def load_results(run_dir: str | Path) -> dict[str, Any]:
@@ -90,6 +106,66 @@ def results_table(results: list[dict[str, Any]]) -> str:
     return text
 
 
+def _points(value: float, low: float, high: float, digits: int) -> str:
+    # + 0.0: no "-0.0" from a difference that rounds to zero
+    low_, value_, high_ = (round(v, digits) + 0.0 for v in (low, value, high))
+    return f"{value_:.{digits}f} [{low_:.{digits}f}, {high_:.{digits}f}]"
+
+
+def _over(stats: Aggregate) -> str:
+    """``2 datasets x 5 seeds``."""
+    datasets, seeds = len(stats.matrices.datasets), len(stats.matrices.seeds)
+    return (
+        f"{datasets} dataset{'s' if datasets > 1 else ''} x {seeds} seed{'s' if seeds > 1 else ''}"
+    )
+
+
+def aggregate_table(stats: Aggregate) -> str:
+    """Markdown: rliable's aggregates over datasets and seeds, one row per column in table
+    order, ``value [low, high]`` in points; then the probabilities of improvement."""
+    matrices = stats.matrices
+    left_out = "; ".join(f"{_column_name(k)} ({why})" for k, why in matrices.dropped.items())
+    if not stats.estimates:
+        text = "Aggregate (rliable): no column has a last score for every seed of every dataset."
+        return text + (f" Left out: {left_out}." if left_out else "")
+    text = (
+        f"Aggregate over {_over(stats)} (rliable, {stats.confidence:.0%} stratified-bootstrap "
+        f"CIs):\n\n"
+    )
+    rows = [
+        [
+            _column_name(key),
+            *(
+                _points(*values, digits=1)
+                for values in zip(stats.estimates[key], *stats.intervals[key], strict=True)
+            ),
+        ]
+        for key in stats.estimates
+    ]
+    text += markdown_table(["method", *METRICS], rows)
+    if stats.improvements:
+        text += (
+            "\n\nProbability of improvement P(X > Y) that a seed of X scores above a seed of Y "
+            "on the same dataset (ties count half), averaged over datasets:\n\n"
+        )
+        pairs = [
+            [_column_name(i.x), _column_name(i.y), _points(i.probability, i.low, i.high, 2)]
+            for i in stats.improvements
+        ]
+        text += markdown_table(["X", "Y", "P(X > Y)"], pairs)
+    resampled = "seeds and datasets" if stats.task_bootstrap else "seeds within each dataset"
+    text += (
+        f"\n\nLast evaluation, in points (0-100); IQM: the mean of the middle 50% of all "
+        f"seed x dataset scores; optimality gap: the mean shortfall below 100. CIs from "
+        f"{stats.reps} bootstrap resamples of the {resampled} (bootstrap seed {stats.seed})."
+    )
+    if len(set(matrices.datasets)) < len(matrices.datasets):
+        text += " Some datasets appear in more than one run: each run counts as a dataset."
+    if left_out:
+        text += f" Left out: {left_out}."
+    return text
+
+
 def auto_table(result: dict[str, Any]) -> str:
     """Which N SB(auto) chose per seed, and why (empty without SB(auto))."""
     chosen = result.get("auto_iterations") or {}
@@ -130,11 +206,11 @@ def diagnostics_table(result: dict[str, Any]) -> str:
 
 
 # ---------------------------------------------------------------------------- plots
-def _save(fig: Any, path: Path) -> Path:
+def _save(fig: Any, path: Path, tight: bool = False) -> Path:
     import matplotlib.pyplot as plt
 
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
+        fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight" if tight else None)
     plt.close(fig)
     return path
 
@@ -302,12 +378,92 @@ def plot_curves(result: dict[str, Any], path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def plot_all(run_dirs: list[Path], out_dir: Path) -> list[Path]:
-    """Every plot for these runs into ``out_dir``; the paths written."""
+def _colors(names: list[str]) -> dict[str, Any]:
+    """One distinct color per column, the same in both aggregate plots."""
+    import matplotlib
+
+    if len(names) > 20:
+        turbo = matplotlib.colormaps["turbo"]
+        return {name: turbo(i / (len(names) - 1)) for i, name in enumerate(names)}
+    cmap = matplotlib.colormaps["tab10" if len(names) <= 10 else "tab20"]
+    return {name: cmap(i) for i, name in enumerate(names)}
+
+
+def plot_aggregate(stats: Aggregate, path: Path) -> Path | None:
+    """rliable's interval plot: each metric of :func:`aggregate_table` with its CI."""
+    if not stats.estimates:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from rliable import plot_utils
+
+    names = {key: _column_name(key) for key in stats.estimates}
+    height = max(0.45, 1.8 / len(names)) * len(names)  # inches, as rliable sizes the figure
+    fig, _ = plot_utils.plot_interval_estimates(
+        {names[k]: v for k, v in stats.estimates.items()},
+        {names[k]: v for k, v in stats.intervals.items()},
+        metric_names=METRICS,
+        algorithms=[names[k] for k in reversed(stats.estimates)],  # first column on top
+        colors=_colors(list(names.values())),
+        row_height=height / len(names),
+        xlabel="score in points (optimality gap: points below 100)",
+        xlabel_y_coordinate=0.11 - 0.7 / height,  # the axes start at 0.11: below the ticks
+    )
+    fig.suptitle(
+        f"Aggregates over {_over(stats)}, {stats.confidence:.0%} stratified-bootstrap CIs",
+        x=0.4,
+        y=0.88 + 0.5 / height,  # above the metrics' titles (the axes end at 0.88)
+        va="bottom",
+        fontsize="xx-large",
+    )
+    return _save(fig, path, tight=True)
+
+
+def plot_profiles(stats: Aggregate, path: Path) -> Path | None:
+    """Performance profiles (rliable's score distributions): the fraction of seed x dataset
+    runs of each column scoring above each threshold, with its CI band."""
+    if not stats.estimates:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rliable import plot_utils
+
+    taus, profiles, bands = performance_profiles(stats)
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    plot_utils.plot_performance_profiles(
+        {_column_name(k): v for k, v in profiles.items()},
+        taus,
+        performance_profile_cis={_column_name(k): v for k, v in bands.items()},
+        ax=ax,
+        colors=_colors([_column_name(k) for k in profiles]),
+        xlabel="score threshold τ (points)",
+        ylabel="fraction of runs with score > τ",
+        labelsize="large",
+        ticklabelsize="medium",
+    )
+    ax.legend(fontsize="medium", loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    ax.set_title(f"Performance profiles: {_over(stats)}")
+    fig.tight_layout()
+    return _save(fig, path, tight=True)
+
+
+def plot_all(run_dirs: list[Path], out_dir: Path, stats: Aggregate | None = None) -> list[Path]:
+    """Every plot for these runs into ``out_dir``; the paths written. ``stats``: the runs'
+    :func:`~superb.pipeline.statistics.aggregate_metrics` (``superb report``), whose interval
+    and profile plots are added; ``superb run`` passes none (one dataset has no aggregate
+    worth its bootstrap time)."""
     results = [load_results(d) for d in run_dirs]
     written = []
     if (p := plot_iterations(results, out_dir / "iterations.png")) is not None:
         written.append(p)
+    if stats is not None:
+        if (p := plot_aggregate(stats, out_dir / "aggregate.png")) is not None:
+            written.append(p)
+        if (p := plot_profiles(stats, out_dir / "profiles.png")) is not None:
+            written.append(p)
     for run_dir, result in zip(run_dirs, results, strict=True):
         name = Path(run_dir).name
         if (p := plot_curves(result, out_dir / f"curves-{name}.png")) is not None:

@@ -1,0 +1,238 @@
+"""rliable's aggregates in `superb report`, checked against NumPy / SciPy / hand counts."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from superb.errors import SuperbError
+from superb.pipeline.report import aggregate_table, plot_aggregate, plot_profiles, results_table
+from superb.pipeline.statistics import (
+    _improvement,
+    _score_distribution,
+    aggregate_metrics,
+    performance_profiles,
+    score_matrices,
+)
+from tests.conftest import invoke
+
+REPS = 200  # enough resamples for the checks, few enough for a second
+
+
+def result(dataset: str, columns: dict[str, list[float | None]], seeds: Any = None) -> dict:
+    """A run's results.json, as much of it as the report reads."""
+    n = len(next(iter(columns.values())))
+    return {
+        "dataset": dataset,
+        "score": "normalized",
+        "evaluated": True,
+        "eval_episodes": 10,
+        "eval_actions": "mean",
+        "seeds": list(range(n)) if seeds is None else list(seeds),
+        "columns": list(columns),
+        "records": {
+            key: [{"last": None if v is None else {"score": v}} for v in values]
+            for key, values in columns.items()
+        },
+    }
+
+
+def from_matrix(matrices: dict[str, np.ndarray]) -> list[dict]:
+    """One run per dataset (matrix column) from (seeds, datasets) matrices."""
+    datasets = next(iter(matrices.values())).shape[1]
+    return [
+        result(f"task-{d}", {key: list(m[:, d]) for key, m in matrices.items()})
+        for d in range(datasets)
+    ]
+
+
+# the hand-built example: two datasets, two seeds, RvS, SB(1) and IQL
+EXAMPLE = [
+    result("antmaze-umaze-v2", {"rvs": [60, 70], "sb1": [80, 90], "iql": [75, 85]}),
+    result("antmaze-medium-play-v2", {"rvs": [10, 30], "sb1": [40, 20], "iql": [65, 55]}),
+]
+
+
+def test_mean_median_iqm_and_gap_match_numpy() -> None:
+    scores = np.array(
+        [[12.0, 55.0, 97.0], [30.0, 61.0, 104.0], [3.0, 48.0, 88.0], [25.0, 70.0, 120.0]]
+    )
+    stats = aggregate_metrics(from_matrix({"rvs": scores}), reps=REPS)
+    mean, median, iqm, gap = stats.estimates["rvs"]
+    assert mean == pytest.approx(scores.mean())
+    assert median == pytest.approx(np.median(scores.mean(axis=0)))  # of the datasets' means
+    assert iqm == pytest.approx(scipy.stats.trim_mean(scores.ravel(), 0.25))
+    assert iqm != pytest.approx(mean)  # the matrix tells the two apart
+    assert gap == pytest.approx(np.mean(100.0 - np.minimum(scores, 100.0)))
+    assert stats.matrices.scores["rvs"].shape == (4, 3)  # (seeds, datasets)
+
+
+def test_intervals_contain_the_point_and_collapse_on_equal_scores() -> None:
+    rng = np.random.default_rng(3)
+    varied = aggregate_metrics(
+        from_matrix({"rvs": rng.uniform(0, 100, (5, 3)), "sb1": rng.uniform(0, 100, (5, 3))}),
+        reps=REPS,
+    )
+    for key, point in varied.estimates.items():
+        low, high = varied.intervals[key]
+        assert np.all(low <= point) and np.all(point <= high) and np.all(low < high), key
+    (improvement,) = varied.improvements
+    assert improvement.low <= improvement.probability <= improvement.high
+    flat = np.full((3, 2), 40.0)
+    equal = aggregate_metrics(from_matrix({"rvs": flat, "sb1": flat}), reps=REPS)
+    for key, point in equal.estimates.items():
+        np.testing.assert_allclose(equal.intervals[key], [point, point])
+        np.testing.assert_allclose(point, [40.0, 40.0, 40.0, 60.0])
+    (tie,) = equal.improvements
+    assert (tie.probability, tie.low, tie.high) == (0.5, 0.5, 0.5)
+
+
+def test_the_bootstrap_resamples_seeds_within_each_dataset() -> None:
+    # every seed alike on a dataset, the datasets apart: only a task bootstrap varies it
+    by_dataset = np.array([[10.0, 50.0, 90.0]] * 4)
+    within = aggregate_metrics(from_matrix({"rvs": by_dataset}), reps=REPS)
+    np.testing.assert_allclose(within.intervals["rvs"][0], within.intervals["rvs"][1])
+    tasks = aggregate_metrics(from_matrix({"rvs": by_dataset}), reps=REPS, task_bootstrap=True)
+    low, high = tasks.intervals["rvs"][:, 0]  # the mean
+    assert low < 50.0 < high
+    assert "resamples of the seeds within each dataset" in aggregate_table(within)
+    assert "resamples of the seeds and datasets" in aggregate_table(tasks)
+
+
+def test_probability_of_improvement_is_the_mann_whitney_count() -> None:
+    # dataset 1: X = [1, 2], Y = [0, 3]: 1 > 0, 2 > 0 of four pairs -> 2/4
+    # dataset 2: X = [5, 5], Y = [5, 4]: two ties (half each) and 5 > 4 twice -> 3/4
+    sb = np.array([[1.0, 5.0], [2.0, 5.0]])
+    rvs = np.array([[0.0, 5.0], [3.0, 4.0]])
+    stats = aggregate_metrics(from_matrix({"rvs": rvs, "sb1": sb, "iql": rvs + 10}), reps=REPS)
+    over = {(i.x, i.y): i for i in stats.improvements}
+    assert set(over) == {("sb1", "rvs"), ("sb1", "iql")}  # SUPERB over RvS and IQL only
+    assert over["sb1", "rvs"].probability == pytest.approx((2 / 4 + 3 / 4) / 2)
+    assert over["sb1", "iql"].probability == 0.0
+    assert over["sb1", "rvs"].low <= 0.625 <= over["sb1", "rvs"].high
+
+
+def test_the_fast_statistics_equal_rliables() -> None:
+    """The CIs use array expressions of rliable's probability of improvement and profile."""
+    from rliable import library, metrics
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # small integer scores: many ties; different numbers of runs
+        x = rng.integers(0, 4, (int(rng.integers(1, 5)), 3)).astype(float)
+        y = rng.integers(0, 4, (int(rng.integers(1, 5)), 3)).astype(float)
+        assert _improvement(x, y)[0] == pytest.approx(metrics.probability_of_improvement(x, y))
+    assert _improvement(x, x)[0] == pytest.approx(0.5)
+    scores = rng.uniform(-0.1, 1.1, (4, 3))
+    taus = np.linspace(-0.1, 1.1, 13)
+    expected, _ = library.create_performance_profile({"a": scores}, taus, reps=2)
+    np.testing.assert_allclose(_score_distribution(scores, taus), expected["a"])
+
+
+def test_performance_profiles() -> None:
+    scores = np.array([[10.0, 50.0], [30.0, 110.0]])
+    stats = aggregate_metrics(from_matrix({"rvs": scores}), reps=REPS)
+    taus, profiles, bands = performance_profiles(stats, thresholds=13)
+    assert taus[0] == 0.0 and taus[-1] == 110.0  # up to the largest score
+    expected = [(scores.ravel() > tau).mean() for tau in taus]
+    np.testing.assert_allclose(profiles["rvs"], expected)
+    assert bands["rvs"].shape == (2, 13)
+    assert np.all(bands["rvs"][0] <= profiles["rvs"]) and np.all(profiles["rvs"] <= bands["rvs"][1])
+
+
+def test_report_prints_the_aggregate_table(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    run_dirs = []
+    for n, res in enumerate(EXAMPLE):
+        (run_dir := tmp_path / f"run-{n}").mkdir()
+        (run_dir / "results.json").write_text(json.dumps(res))
+        run_dirs.append(str(run_dir))
+    out = tmp_path / "plots"
+    text = invoke(["report", *run_dirs, "--out", str(out), "--bootstrap-reps", "50"], capsys)
+    assert text.startswith(results_table(EXAMPLE))  # Table 1 as before, first
+    title = "Aggregate over 2 datasets x 2 seeds (rliable, 95% stratified-bootstrap CIs)"
+    aggregate = text[text.index(title) :]
+    rows = [line for line in aggregate.splitlines() if line.startswith("| ")]
+    assert [r.split("|")[1].strip() for r in rows[:4]] == ["method", "RvS", "SB(1)", "IQL"]
+    assert [c.strip() for c in rows[0].split("|")[2:6]] == [
+        "Mean",
+        "Median",
+        "IQM",
+        "Optimality gap",
+    ]
+    # SB(1): mean (80 + 90 + 40 + 20) / 4 = 57.5, gap 100 - 57.5
+    sb1 = [c.strip() for c in rows[2].split("|")[2:6]]
+    assert sb1[0].startswith("57.5 [") and sb1[3].startswith("42.5 [")
+    assert sb1[2].startswith(f"{scipy.stats.trim_mean([80, 90, 40, 20], 0.25):.1f} [")
+    pairs = [r.split("|")[1:4] for r in rows[4:]]
+    assert [(x.strip(), y.strip()) for x, y, _ in pairs[1:]] == [("SB(1)", "RvS"), ("SB(1)", "IQL")]
+    assert pairs[1][2].strip().startswith("0.88 [")  # (1 + 3/4) / 2 = 0.875
+    for name in ("aggregate.png", "profiles.png"):
+        data = (out / name).read_bytes()
+        assert data[:4] == b"\x89PNG" and len(data) > 10_000, name
+        assert f"plot: {out / name}" in text
+
+
+def test_a_column_missing_from_a_dataset_is_left_out() -> None:
+    results = [
+        result("hopper", {"rvs": [1.0, 2.0], "sb1": [1.0, 2.0], "cql": [3.0, 4.0]}),
+        result("walker", {"rvs": [5.0, 6.0], "sb1": [1.0, 2.0]}),
+        result("ant", {"rvs": [5.0, 6.0], "sb1": [7.0, None]}),  # seed 1 has no score
+    ]
+    stats = aggregate_metrics(results, reps=REPS)
+    assert list(stats.estimates) == ["rvs"]
+    assert stats.matrices.dropped == {
+        "sb1": "no score for seed 1 on ant",
+        "cql": "missing from walker, ant",
+    }
+    text = aggregate_table(stats)
+    assert "| CQL" not in text and "| SB(1)" not in text
+    assert "Left out: SB(1) (no score for seed 1 on ant); CQL (missing from walker, ant)." in text
+
+
+def test_runs_with_different_seeds_give_no_aggregate() -> None:
+    results = [result("a", {"rvs": [1.0, 2.0]}), result("b", {"rvs": [1.0, 2.0]}, seeds=[0, 7])]
+    stats = aggregate_metrics(results, reps=REPS)
+    assert not stats.estimates and not stats.improvements
+    assert stats.matrices.dropped["rvs"] == "the runs have different seeds (a: 0, 1; b: 0, 7)"
+    text = aggregate_table(stats)
+    assert text.startswith("Aggregate (rliable): no column") and "different seeds" in text
+
+
+def test_one_seed_one_dataset(tmp_path: Path) -> None:
+    stats = aggregate_metrics([result("maze", {"rvs": [30.0], "sb1": [50.0]})], reps=REPS)
+    np.testing.assert_allclose(stats.estimates["sb1"], [50.0, 50.0, 50.0, 50.0])
+    np.testing.assert_allclose(stats.intervals["sb1"], [[50.0] * 4, [50.0] * 4])
+    (improvement,) = stats.improvements
+    assert (improvement.probability, improvement.low, improvement.high) == (1.0, 1.0, 1.0)
+    assert "Aggregate over 1 dataset x 1 seed (" in aggregate_table(stats)
+    for plot in (plot_aggregate, plot_profiles):
+        path = plot(stats, tmp_path / f"{plot.__name__}.png")
+        assert path is not None and path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_table_is_deterministic_and_leaves_numpys_generator_alone() -> None:
+    np.random.seed(5)
+    expected_draw = np.random.random()
+    np.random.seed(5)
+    first = aggregate_table(aggregate_metrics(EXAMPLE, reps=REPS))
+    assert np.random.random() == expected_draw  # the global generator is restored
+    assert aggregate_table(aggregate_metrics(EXAMPLE, reps=REPS)) == first
+    varied = from_matrix({"rvs": np.random.default_rng(0).uniform(0, 100, (6, 3))})
+    seed_0, seed_1 = (aggregate_metrics(varied, reps=REPS, seed=s) for s in (0, 1))
+    assert aggregate_table(seed_0) != aggregate_table(seed_1)  # the seed matters
+    # a column's interval does not depend on the other columns
+    alone = aggregate_metrics([{**r, "columns": ["rvs"]} for r in EXAMPLE], reps=REPS)
+    both = aggregate_metrics(EXAMPLE, reps=REPS)
+    np.testing.assert_array_equal(alone.intervals["rvs"], both.intervals["rvs"])
+
+
+def test_bad_settings_are_refused() -> None:
+    with pytest.raises(SuperbError, match="at least 1"):
+        aggregate_metrics(EXAMPLE, reps=0)
+    with pytest.raises(SuperbError, match="between 0 and 1"):
+        aggregate_metrics(EXAMPLE, confidence=95)
+    assert score_matrices([]).scores == {}
