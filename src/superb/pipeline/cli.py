@@ -649,8 +649,9 @@ def run(
     methods: Annotated[
         str,
         typer.Option(
-            help="Comma list of bc, pbc, rvs, superb, iql, and Table 2's ablations "
-            "superb-keep-original, superb-static, superb-undiscounted."
+            help="Comma list of bc, pbc, dt, rvsr, rvs, superb, dt-superb (or dt-sbN: DT on "
+            "SB(N)'s labels), cql, iql, and Table 2's ablations superb-keep-original, "
+            "superb-static, superb-undiscounted."
         ),
     ] = DEFAULT_METHODS,
     iterations: Annotated[
