@@ -28,6 +28,15 @@ def test_resolve_names() -> None:
     assert scoring.normalized_score(hopper, 3234.3, 0.0) == pytest.approx(100.0)
     antmaze = registry.resolve("antmaze-medium-diverse-v2")
     assert (antmaze.reward_transform, antmaze.gamma, antmaze.origin) == ("antmaze", 0.997, "d4rl")
+    made = registry.resolve("antmaze-medium-diverse")  # D4RL's procedure, made here
+    assert (made.origin, made.generator, made.generator_kwargs) == (
+        "generated",
+        "d4rl_antmaze",
+        {"task": "medium-diverse"},
+    )
+    assert (made.reward_transform, made.gamma, made.score) == ("antmaze", 0.997, "d4rl")
+    assert made.env == antmaze.env  # evaluated exactly as the user's D4RL file
+    assert registry.cache_path(made, 1000, 0).name == "antmaze-medium-diverse-n1000-s0.hdf5"
     with pytest.raises(SuperbError, match="unknown dataset 'pointmaze-tiny-stitch'"):
         registry.resolve("pointmaze-tiny-stitch")
     for name in registry.dataset_names():
