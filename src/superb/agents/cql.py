@@ -654,24 +654,6 @@ class CQLModel:
         return int(trunk[f"Dense_{len(self.config.actor_hidden)}"]["bias"].shape[0]) // 2
 
 
-def _as_masks(masks: Any, n: int) -> np.ndarray:
-    masks = np.asarray(masks)
-    if masks.shape != (n,):
-        raise SuperbError(f"masks must have shape ({n},), got {masks.shape}")
-    if masks.dtype != bool:
-        numeric = np.issubdtype(masks.dtype, np.integer) or np.issubdtype(masks.dtype, np.floating)
-        if not numeric or not np.isin(masks, (0, 1)).all():
-            raise SuperbError("masks must be boolean or 0/1 (0 on terminal steps, 1 elsewhere)")
-    return masks.astype(np.float64)
-
-
-def _normalisation(obs: np.ndarray, enabled: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and std of the observations (a too-small std replaced by 1), or (0, 1)."""
-    if not enabled:
-        return np.zeros(obs.shape[1]), np.ones(obs.shape[1])
-    return mean_std(obs)
-
-
 def train_cql(
     observations: np.ndarray,
     actions: np.ndarray,
@@ -702,13 +684,10 @@ def train_cql(
             "cql discount is None (the run's label discount): resolve it first with "
             "with_run_discount(config, gamma), or set cql.discount"
         )
-    obs, acts, rews, next_obs = transition_batch(
-        "cql", observations, actions, rewards, next_observations, _ACTION_SLACK
+    obs, acts, rews, next_obs, mask = transition_batch(
+        "cql", observations, actions, rewards, next_observations, masks, _ACTION_SLACK
     )
-    n = obs.shape[0]
-    mask = _as_masks(masks, n)
-
-    obs_mean, obs_std = _normalisation(obs, config.normalize_observations)
+    obs_mean, obs_std = mean_std(obs, config.normalize_observations)
     as32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     data = {
         "observations": as32((obs - obs_mean) / obs_std),

@@ -582,10 +582,7 @@ def train_dt(
     if bound > 1.0 + _ACTION_SLACK:
         raise SuperbError(f"dt actions must lie in [-1, 1], found |a| up to {bound:.6g}")
 
-    if config.normalize_observations:
-        obs_mean, obs_std = mean_std(obs)
-    else:
-        obs_mean, obs_std = np.zeros(obs.shape[1]), np.ones(obs.shape[1])
+    obs_mean, obs_std = mean_std(obs, config.normalize_observations)
     as32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     arrays = {
         "returns": as32(rtg * config.reward_scale),

@@ -391,12 +391,9 @@ def train_policy(
         obs, acts, rets = obs[keep], acts[keep], rets[keep]
         n = obs.shape[0]
 
-    if config.normalize_inputs:
-        obs_mean, obs_std = mean_std(obs)
-        ret_mean, ret_std = mean_std(rets[:, None])
-    else:  # RvS-R as published: raw states and labels
-        obs_mean, obs_std = np.zeros(obs.shape[1]), np.ones(obs.shape[1])
-        ret_mean, ret_std = np.zeros(1), np.ones(1)
+    # normalize_inputs=False: RvS-R as published, raw states and labels
+    obs_mean, obs_std = mean_std(obs, config.normalize_inputs)
+    ret_mean, ret_std = mean_std(rets[:, None], config.normalize_inputs)
     stats = {
         "obs_mean": jnp.asarray(obs_mean, jnp.float32),
         "obs_std": jnp.asarray(obs_std, jnp.float32),

@@ -56,11 +56,13 @@ def transition_batch(
     actions: Any,
     rewards: Any,
     next_observations: Any,
+    masks: Any,
     action_slack: float = 1e-4,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Transitions ``(s, a, r, s')`` as float64 arrays when they are finite, of one length,
-    with ``s'`` shaped like ``s`` and actions in [-1, 1] (up to ``action_slack``); a one-line
-    :class:`SuperbError` naming the ``learner`` and the array otherwise."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Transitions ``(s, a, r, s', m)`` as float64 arrays when they are finite, of one length,
+    with ``s'`` shaped like ``s``, actions in [-1, 1] (up to ``action_slack``) and bootstrap
+    masks boolean or 0/1; a one-line :class:`SuperbError` naming the ``learner`` and the array
+    otherwise."""
     obs = finite_float_array("observations", observations, 2)
     next_obs = finite_float_array("next_observations", next_observations, 2)
     acts = finite_float_array("actions", actions, 2)
@@ -76,4 +78,11 @@ def transition_batch(
     bound = float(np.abs(acts).max())
     if bound > 1.0 + action_slack:
         raise SuperbError(f"{learner} actions must lie in [-1, 1], found |a| up to {bound:.6g}")
-    return obs, acts, rews, next_obs
+    mask = np.asarray(masks)
+    if mask.shape != (n,):
+        raise SuperbError(f"masks must have shape ({n},), got {mask.shape}")
+    if mask.dtype != bool:
+        numeric = np.issubdtype(mask.dtype, np.integer) or np.issubdtype(mask.dtype, np.floating)
+        if not numeric or not np.isin(mask, (0, 1)).all():
+            raise SuperbError("masks must be boolean or 0/1 (0 on terminal steps, 1 elsewhere)")
+    return obs, acts, rews, next_obs, mask.astype(np.float64)
