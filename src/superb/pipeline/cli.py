@@ -13,6 +13,16 @@ import typer
 from superb.common.tables import markdown_table
 from superb.data import Trajectories
 from superb.errors import SuperbError
+from superb.pipeline.job import (
+    DEFAULT_ITERATIONS,
+    DEFAULT_METHODS,
+    DEFAULT_PRESET,
+    DEFAULT_SEEDS,
+    DEMO_DATASET,
+    QUICK_POINTMAZE_SIZE,
+    parse_iterations,
+    parse_seeds,
+)
 from superb.tabular.core import TabularDataset, TabularResult
 
 app = typer.Typer(
@@ -521,114 +531,7 @@ def data_train_controller(
 
 
 # ------------------------------------------------------------------------ the main job
-DEMO_DATASET = "pointmaze-medium-stitch-singletask"
-DEFAULT_METHODS = "bc,rvs,superb"
-DEFAULT_ITERATIONS = "1,2,3"
-DEFAULT_SEEDS = "1"
-DEFAULT_PRESET = "quick"
-# The quick preset's size for the generated point mazes (the size it was chosen at), for every
-# task of the family alike; the paper presets use the registry's (OGBench's 1M).
-QUICK_POINTMAZE_SIZE = 200_000
-QUICK_EPISODES = 20
-
-
-def _default_size(dataset: str, preset: str) -> int | None:
-    """The data size a run uses when ``--data-size`` is left out: the quick preset's size for
-    a generated point maze (any task), else None (the registry's default)."""
-    from superb.envs.registry import resolve
-
-    try:
-        spec = resolve(dataset)
-    except SuperbError:
-        return None  # a path or a Minari id: read as it is
-    if preset == "quick" and spec.origin == "generated" and spec.generator == "pointmaze":
-        return QUICK_POINTMAZE_SIZE
-    return None
-
-
-def parse_iterations(text: str) -> tuple[tuple[int, ...], int]:
-    """``"1,2,3"`` -> ((1, 2, 3), 0); ``"auto"`` -> ((), 4); ``"1,2,auto:6"`` -> ((1, 2), 6):
-    fixed iteration counts, and the bound of SB(auto) (0: none)."""
-    from superb.core.stopping import StoppingRule
-
-    fixed: list[int] = []
-    auto = 0
-    for token in (t.strip() for t in text.split(",")):
-        if not token:
-            continue
-        word, sep, bound = token.partition(":")
-        if word == "auto":
-            try:
-                auto = int(bound) if sep else StoppingRule().max_iterations
-            except ValueError:
-                raise SuperbError(
-                    f"--iterations: 'auto:M' needs an integer M (the most iterations), "
-                    f"got '{token}'"
-                ) from None
-            if not 1 <= auto <= 99:
-                raise SuperbError(f"--iterations auto:M needs M in 1..99, got {auto}")
-            continue
-        try:
-            fixed.append(int(token))
-        except ValueError:
-            raise SuperbError(
-                f"--iterations must be comma-separated integers and/or auto[:M], got '{text}'"
-            ) from None
-    if not fixed and not auto:
-        raise SuperbError("--iterations is empty")
-    return tuple(fixed), auto
-
-
-def parse_seeds(text: str) -> tuple[int, ...]:
-    """``"3"`` -> (0, 1, 2); ``"3:6"`` -> (3, 4, 5): training seeds beyond 0..N-1."""
-    start, sep, stop = text.strip().partition(":")
-    try:
-        first, end = (int(start), int(stop)) if sep else (0, int(start))
-    except ValueError:
-        raise SuperbError(f"--seeds must be N or START:STOP (integers), got '{text}'") from None
-    if first < 0 or end <= first:
-        raise SuperbError(f"--seeds '{text}' names no seed (need 0 <= START < STOP, or N >= 1)")
-    return tuple(range(first, end))
-
-
-def _load_config_file(path: Path) -> dict[str, object]:
-    """The fields of a TOML, YAML or JSON config file (its top level must be a table)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise SuperbError(f"{path}: cannot read: {error.strerror}") from None
-    except UnicodeDecodeError as error:
-        raise SuperbError(
-            f"{path}: not UTF-8 text (byte {error.object[error.start]:#04x} at offset "
-            f"{error.start}); save it as UTF-8"
-        ) from None
-    fields = _parse_config_text(path, text)
-    if not isinstance(fields, dict):
-        raise SuperbError(
-            f"{path}: the top level must be a table of sections "
-            f'(e.g. {{"qrn": {{"epochs": 3}}}}), found a {type(fields).__name__}'
-        )
-    return fields
-
-
-def _parse_config_text(path: Path, text: str) -> object:
-    try:
-        if path.suffix == ".toml":
-            import tomllib
-
-            return tomllib.loads(text)
-        if path.suffix in (".yaml", ".yml"):
-            try:
-                import yaml
-            except ImportError:
-                raise SuperbError(f"{path}: YAML configs need PyYAML; use .toml or .json") from None
-            return yaml.safe_load(text) or {}
-        return json.loads(text)
-    except SuperbError:
-        raise
-    except Exception as error:
-        first = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise SuperbError(f"{path}: not a valid config file ({first})") from None
+__all__ = ["app", "main", "parse_iterations", "parse_seeds"]
 
 
 def _setup_logging(quiet: bool, level: str) -> None:
@@ -696,9 +599,8 @@ def run(
     """The main job: labels, policies and evaluation for every method and seed."""
     import time
 
-    from superb.pipeline.config import apply_overrides, config_from_dict, config_to_dict, get_preset
+    from superb.pipeline.job import JobOptions, load_config_file, make_job
     from superb.pipeline.metrics import check_logger
-    from superb.pipeline.plan import RunPlan
     from superb.pipeline.report import auto_table, diagnostics_table, plot_all, results_table
     from superb.pipeline.run import prepare_inputs, run_experiment
     from superb.pipeline.rundir import load_run_config, new_run_dir
@@ -730,32 +632,20 @@ def run(
         typer.echo(f"Resuming {run_dir}")
         inputs = prepare_inputs(plan, config, progress=not quiet)
     else:
-        config = get_preset(preset)
-        file_fields: dict[str, object] = {}
-        if config_file is not None:
-            file_fields = _load_config_file(config_file)
-            merged = config_to_dict(config)
-            for section, values in file_fields.items():
-                if isinstance(values, dict) and isinstance(merged.get(section), dict):
-                    merged[section].update(values)
-                else:
-                    merged[section] = values
-            config = config_from_dict(merged)
-        config = apply_overrides(config, list(overrides or []))
-        data_size = _default_size(dataset, preset) if data_size is None else data_size
-        fixed_iterations, auto_iterations = parse_iterations(iterations)
-        plan = RunPlan(
-            dataset=dataset,
-            methods=tuple(m.strip() for m in methods.split(",") if m.strip()),
-            iterations=fixed_iterations,
-            auto_iterations=auto_iterations,
-            seeds=parse_seeds(seeds),
-            data_seed=data_seed,
-            data_size=data_size,
-            eval_episodes=episodes
-            if episodes is not None
-            else (QUICK_EPISODES if preset == "quick" else 100),
-            eval_every=eval_every,
+        plan, config = make_job(
+            JobOptions(
+                dataset=dataset,
+                methods=methods,
+                iterations=iterations,
+                seeds=parse_seeds(seeds),
+                preset=preset,
+                config_fields=load_config_file(config_file) if config_file else {},
+                overrides=tuple(overrides or ()),
+                data_size=data_size,
+                data_seed=data_seed,
+                episodes=episodes,
+                eval_every=eval_every,
+            )
         )
         # the run directory is made only once the inputs are valid: no empty folders
         inputs = prepare_inputs(plan, config, progress=not quiet)
@@ -830,6 +720,54 @@ def report(
     typer.echo(aggregate_table(stats))
     for path in plot_all(list(run_dirs), out or (run_dirs[0] / "plots"), stats=stats):
         typer.echo(f"plot: {path}")
+
+
+@app.command("sweep")
+def sweep(
+    spec_file: Annotated[Path, typer.Argument(help="Sweep spec (TOML, YAML or JSON).")],
+    out: Annotated[
+        Path | None, typer.Option(help="Sweep folder (default: sweeps/<spec name>).")
+    ] = None,
+    engine: Annotated[
+        str,
+        typer.Option(help="auto (Ray when installed), ray, or serial (one after another here)."),
+    ] = "auto",
+    address: Annotated[
+        str | None, typer.Option(help="Join a running Ray cluster (e.g. ray://host:10001).")
+    ] = None,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="List the trials and their state; run nothing.")
+    ] = False,
+    max_trials: Annotated[
+        int | None,
+        typer.Option(min=1, help="Run only the first N unfinished trials (a first pass)."),
+    ] = None,
+    bootstrap_reps: Annotated[
+        int, typer.Option(min=1, help="Bootstrap resamples for the summary's rliable CIs.")
+    ] = 2000,
+    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+) -> None:
+    """Datasets x seeds x settings from a spec: one run directory per trial, on Ray Tune (or
+    in this process), then one summary. Rerun the same command to resume."""
+    from superb.pipeline.sweep import run_sweep, trial_status, write_summary
+    from superb.pipeline.sweep_spec import load_spec
+
+    _setup_logging(True, "warning")
+    out = out if out is not None else Path("sweeps") / spec_file.stem
+    spec = load_spec(spec_file, out)
+    if dry_run:
+        rows = [[t.key, trial_status(t), str(t.run_dir)] for t in spec.trials]
+        typer.echo(markdown_table(["trial", "state", "run directory"], rows))
+        cpu, gpu = spec.resources.cpu, spec.resources.gpu
+        typer.echo(f"{len(rows)} trials; per trial: {cpu:g} CPU, {gpu:g} GPU")
+        return
+    rows = run_sweep(spec, out, engine=engine, address=address, progress=not quiet, echo=typer.echo)
+    text = write_summary(spec, out, rows, reps=bootstrap_reps)
+    typer.echo("")
+    typer.echo(text)
+    typer.echo(f"summary: {out / 'summary.md'}; trials: {out / 'trials.jsonl'}")
+    if failed := [row for row in rows.values() if "error" in row]:
+        raise SuperbError(f"{len(failed)} of {len(spec.trials)} trials failed (see above)")
 
 
 @app.command("augment")

@@ -34,6 +34,7 @@ __all__ = [
     "plot_aggregate",
     "plot_all",
     "plot_profiles",
+    "pool_runs",
     "results_table",
 ]
 
@@ -475,3 +476,23 @@ def plot_all(run_dirs: list[Path], out_dir: Path, stats: Aggregate | None = None
         if calibration is not None:
             written.append(calibration)
     return written
+
+
+def pool_runs(results: list[dict[str, Any]], name: str) -> dict[str, Any]:
+    """Runs of one dataset (other dataset seeds or training seeds) as one result with one
+    "seed" per pooled run, for :func:`results_table` and rliable; per-seed extras (label
+    statistics, SB(auto)'s choices) are dropped, columns not in every run left out."""
+    first = results[0]
+    columns = [c for c in first["columns"] if all(c in r["columns"] for r in results)]
+    records = {c: [record for r in results for record in r["records"][c]] for c in columns}
+    runs = sum(len(r["seeds"]) for r in results)
+    return {
+        **first,
+        "dataset": name,
+        "columns": columns,
+        "records": records,
+        "seeds": list(range(runs)),
+        "label_statistics": {},
+        "auto_iterations": {},
+        "wall_seconds": sum(r["wall_seconds"] for r in results),
+    }

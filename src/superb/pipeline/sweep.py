@@ -1,0 +1,423 @@
+"""``superb sweep``: every trial of a spec (:mod:`superb.pipeline.sweep_spec`), on Ray Tune
+or one after another in this process, then one summary over all of them.
+
+Each trial runs the stages of ``superb run`` in-process (in a Ray worker, or here) and writes
+an ordinary run directory. Resuming needs no scheduler state: a trial whose run directory has
+``results.json`` is finished and skipped, one with only ``config.json`` is resumed from its
+last finished stage (``superb run --resume``'s rule), so a killed sweep restarts with the
+same command. A trial whose run directory was started under other settings is refused (the
+spec was edited: the old stages would mix with the new).
+
+With Ray (``pip install 'superb[ray]'``) the trials are Tune trials: ``ray.init()`` on this
+machine by default (one trial per ``resources.cpu`` cores), or ``address`` to join a running
+cluster. Each trial's JAX gets as many threads as the CPUs it asked for, so that two trials
+on two cores do not fight over both.
+
+Outputs, written atomically: ``OUT/trials.jsonl`` (one row per finished trial: its scores and
+wall time), ``OUT/summary.md`` (per setting, the Table-1 table pooled over dataset and
+training seeds and rliable's aggregates over datasets; then every trial), ``OUT/sweep.json``
+(the spec and, per invocation, engine, trials run and wall time) and ``OUT/plots/``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+import traceback
+from collections.abc import Callable
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from superb.common import jsonio
+from superb.common.atomic import write_text
+from superb.common.tables import markdown_table
+from superb.errors import SuperbError
+from superb.pipeline.columns import Column
+from superb.pipeline.sweep_spec import Resources, SweepSpec, Trial
+
+__all__ = [
+    "ENGINES",
+    "execute_trial",
+    "ray_available",
+    "run_sweep",
+    "trial_status",
+    "write_summary",
+]
+
+ENGINES = ("auto", "ray", "serial")
+log = logging.getLogger("superb")
+
+Row = dict[str, Any]
+OnDone = Callable[[Row], None]
+
+
+def ray_available() -> bool:
+    try:
+        import ray  # noqa: F401
+        from ray import tune  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def trial_status(trial: Trial) -> str:
+    """``done`` (results.json), ``partial`` (started: resumes) or ``new``; refuses a run
+    directory started with other settings than the trial's."""
+    from superb.common.jsonio import read_json
+    from superb.pipeline.job import make_job
+    from superb.pipeline.rundir import config_digest
+
+    config_path = trial.run_dir / "config.json"
+    if not config_path.exists():
+        return "new"
+    stored = read_json(config_path, "not a run directory")
+    if not isinstance(stored, dict) or stored.get("digest") != config_digest(
+        *make_job(trial.options)
+    ):
+        raise SuperbError(
+            f"{config_path}: field 'digest': trial {trial.key} was started with other "
+            "settings than the spec gives now (was the spec edited?): use another --out, or "
+            "remove that run directory to rerun it"
+        )
+    return "done" if (trial.run_dir / "results.json").exists() else "partial"
+
+
+def execute_trial(trial: Trial, progress: bool = False) -> Row:
+    """Run (or resume, or just read) one trial in this process; its summary row. A failure
+    is a row with ``error`` (the message; the traceback goes to ``RUN_DIR/error.txt``)."""
+    start = time.perf_counter()
+    try:
+        results = _results(trial, progress)
+    except Exception as error:  # one failed trial does not stop the sweep
+        message = str(error) if isinstance(error, SuperbError) else repr(error)
+        if not isinstance(error, SuperbError):
+            trial.run_dir.mkdir(parents=True, exist_ok=True)
+            write_text(trial.run_dir / "error.txt", traceback.format_exc())
+            message += f" (traceback: {trial.run_dir / 'error.txt'})"
+        return {**_identity(trial), "error": message, "seconds": time.perf_counter() - start}
+    return trial_row(trial, results)
+
+
+def _results(trial: Trial, progress: bool) -> dict[str, Any]:
+    from superb.pipeline.job import make_job
+    from superb.pipeline.report import load_results
+    from superb.pipeline.run import prepare_inputs, run_experiment
+
+    if trial_status(trial) == "done":
+        return load_results(trial.run_dir)
+    plan, config = make_job(trial.options)
+    inputs = prepare_inputs(plan, config, progress=progress)
+    trial.run_dir.mkdir(parents=True, exist_ok=True)
+    return run_experiment(plan, config, trial.run_dir, inputs=inputs, progress=progress)
+
+
+def _identity(trial: Trial) -> Row:
+    return {
+        "key": trial.key,
+        "setting": trial.setting,
+        "dataset": trial.options.dataset,
+        "data_seed": trial.data_seed,
+        "seed": trial.seed,
+        "run_dir": str(trial.run_dir),
+    }
+
+
+def trial_row(trial: Trial, results: dict[str, Any]) -> Row:
+    """A finished trial: its last score (and final distance, mazes) per column, wall time."""
+    scores, distances = {}, {}
+    for column in results["columns"]:
+        (record,) = results["records"][column]
+        last = record.get("last") or {}
+        scores[column] = _finite(last.get("score"))
+        distances[column] = _finite(last.get("final_distance"))
+    return {
+        **_identity(trial),
+        "scores": scores,
+        "final_distances": distances,
+        "seconds": results["wall_seconds"],
+    }
+
+
+def _finite(value: Any) -> float | None:
+    return float(value) if value is not None and math.isfinite(float(value)) else None
+
+
+def describe(row: Row) -> str:
+    """One line for a finished trial: its scores per column, or its error."""
+    if "error" in row:
+        return f"{row['key']}: FAILED: {row['error']}"
+    cells = [
+        f"{Column.parse(k).name} {'-' if v is None else f'{v:.0f}'}"
+        for k, v in row["scores"].items()
+    ]
+    return f"{row['key']}: {', '.join(cells)} ({row['seconds']:.0f} s)"
+
+
+# ------------------------------------------------------------------------ engines
+def run_serial(trials: list[Trial], on_done: OnDone, progress: bool) -> None:
+    """The trials one after another in this process."""
+    for trial in trials:
+        on_done(execute_trial(trial, progress=progress))
+
+
+def thread_env(cpus: float) -> dict[str, str]:
+    """Environment for a trial's process: XLA (JAX's CPU backend), OpenMP and BLAS limited to
+    the trial's CPUs."""
+    threads = str(max(1, int(cpus)))
+    xla = os.environ.get("XLA_FLAGS", "")
+    xla += f" --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads={threads}"
+    return {
+        "XLA_FLAGS": xla.strip(),
+        "OMP_NUM_THREADS": threads,
+        "OPENBLAS_NUM_THREADS": threads,
+        "MKL_NUM_THREADS": threads,
+    }
+
+
+def _ray_trainable(config: dict[str, Any]) -> None:
+    """A Tune trial: one sweep trial in this Ray worker, its row reported as JSON."""
+    from ray import tune
+
+    logging.getLogger("superb").setLevel(logging.WARNING)
+    row = execute_trial(Trial.from_json(config["trial"]), progress=False)
+    tune.report({"row": json.dumps(jsonio.strict_json(row))})
+
+
+def run_ray(
+    trials: list[Trial],
+    on_done: OnDone,
+    resources: Resources,
+    out: Path,
+    address: str | None,
+) -> int:
+    """The trials as Ray Tune trials; the number that may run at once."""
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's quiet reporter with verbose=0
+    import ray
+    from ray import tune
+
+    keep = ("SUPERB_DATA", "JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")
+    env = {k: os.environ[k] for k in keep if k in os.environ}
+    env.update(thread_env(resources.cpu))
+    started = not ray.is_initialized()
+    if started:
+        ray.init(
+            address=address or "local",
+            include_dashboard=False,
+            log_to_driver=False,
+            configure_logging=False,
+            runtime_env={"env_vars": env},
+        )
+    total_cpus = float(ray.cluster_resources().get("CPU", 1))
+    concurrent = max(1, int(total_cpus // resources.cpu))
+    by_key = {t.key: t for t in trials}
+
+    class Reporter(tune.Callback):
+        def on_trial_result(
+            self, iteration: int, trials: Any, trial: Any, result: Any, **_: Any
+        ) -> None:
+            on_done(json.loads(result["row"]))
+
+        def on_trial_error(self, iteration: int, trials: Any, trial: Any, **_: Any) -> None:
+            key = Trial.from_json(trial.config["trial"]).key
+            on_done({**_identity(by_key[key]), "error": "its Ray worker failed", "seconds": 0.0})
+
+    trainable = tune.with_resources(_ray_trainable, {"cpu": resources.cpu, "gpu": resources.gpu})
+    space = {
+        "trial": tune.grid_search([t.to_json() for t in trials]),
+    }
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    tuner = tune.Tuner(
+        trainable,
+        param_space=space,
+        tune_config=tune.TuneConfig(
+            reuse_actors=True,  # a worker keeps its JAX (import, compiled functions)
+            trial_name_creator=lambda t: f"trial-{t.trial_id}",
+            trial_dirname_creator=lambda t: f"trial-{t.trial_id}",
+        ),
+        run_config=tune.RunConfig(
+            storage_path=str((out / "tune").resolve()),
+            name=f"tune-{stamp}",
+            verbose=0,
+            callbacks=[Reporter()],
+        ),
+    )
+    try:
+        tuner.fit()
+    finally:
+        if started:
+            ray.shutdown()
+    return concurrent
+
+
+# ------------------------------------------------------------------------ the sweep
+def run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    *,
+    engine: str = "auto",
+    address: str | None = None,
+    max_trials: int | None = None,
+    progress: bool = True,
+    echo: Callable[[str], None] = print,
+) -> dict[str, Row]:
+    """Run every unfinished trial of ``spec`` (the first ``max_trials`` of them, in spec
+    order, when given) into ``out``; every finished trial's row by key."""
+    if engine not in ENGINES:
+        raise SuperbError(f"--engine must be one of {', '.join(ENGINES)}, got '{engine}'")
+    has_ray = ray_available()
+    if (engine == "ray" or address) and not has_ray:
+        raise SuperbError("Ray is not installed: pip install 'superb[ray]' (or --engine serial)")
+    statuses = {t.key: trial_status(t) for t in spec.trials}  # refuses edited settings first
+    pending = [t for t in spec.trials if statuses[t.key] != "done"][:max_trials]
+    counts = {s: sum(v == s for v in statuses.values()) for s in ("done", "partial", "new")}
+    echo(
+        f"{len(spec.trials)} trials: {counts['done']} finished, {counts['partial']} to resume, "
+        f"{counts['new']} new" + (f"; running {len(pending)} (--max-trials)" if max_trials else "")
+    )
+    rows = {t.key: execute_trial(t) for t in spec.trials if statuses[t.key] == "done"}
+    use_ray = bool(pending) and engine != "serial" and has_ray
+    if pending and engine == "auto" and not has_ray:
+        echo(
+            "Ray is not installed (pip install 'superb[ray]'): running the trials one after "
+            "another in this process"
+        )
+    _prepare_data(pending, progress)
+    started = datetime.now().isoformat(timespec="seconds")
+    start = time.perf_counter()
+    finished = 0
+
+    def on_done(row: Row) -> None:
+        nonlocal finished
+        finished += 1
+        rows[row["key"]] = row
+        _write_rows(out, spec, rows)
+        elapsed = (time.perf_counter() - start) / 60
+        echo(f"[{finished}/{len(pending)}, {elapsed:.1f} min] {describe(row)}")
+
+    concurrent = 1
+    if use_ray:
+        concurrent = run_ray(pending, on_done, spec.resources, out, address)
+    elif pending:
+        run_serial(pending, on_done, progress)
+    if pending:
+        _record_invocation(
+            out,
+            spec,
+            {
+                "started": started,
+                "engine": "ray" if use_ray else "serial",
+                "address": address,
+                "concurrent_trials": concurrent,
+                "trials_run": len(pending),
+                "wall_seconds": time.perf_counter() - start,
+            },
+        )
+    return rows
+
+
+def _prepare_data(trials: list[Trial], progress: bool) -> None:
+    """Generate (and cache) every dataset the trials need, once, before any trial starts:
+    parallel trials then only read the cache, and a bad dataset fails here."""
+    from superb.envs import datasets
+    from superb.pipeline.job import make_job
+
+    seen = set()
+    for trial in trials:
+        plan, _ = make_job(trial.options)
+        key = (plan.dataset, plan.data_size, plan.data_seed)
+        if key not in seen:
+            seen.add(key)
+            datasets.load(plan.dataset, size=plan.data_size, seed=plan.data_seed, progress=progress)
+
+
+def _write_rows(out: Path, spec: SweepSpec, rows: dict[str, Row]) -> None:
+    lines = [jsonio.dumps(rows[t.key]) for t in spec.trials if t.key in rows]
+    write_text(out / "trials.jsonl", "\n".join(lines) + "\n")
+
+
+def _record_invocation(out: Path, spec: SweepSpec, invocation: dict[str, Any]) -> None:
+    path = out / "sweep.json"
+    record = json.loads(path.read_text()) if path.exists() else {"invocations": []}
+    record["spec"] = str(spec.path.resolve())
+    record["trials"] = len(spec.trials)
+    record["invocations"].append(invocation)
+    write_text(path, jsonio.dumps(record, indent=1))
+
+
+# ------------------------------------------------------------------------ the summary
+def write_summary(spec: SweepSpec, out: Path, rows: dict[str, Row], reps: int = 2000) -> str:
+    """``OUT/summary.md`` and the aggregate plots per setting; the Markdown."""
+    from superb.pipeline.report import (
+        aggregate_table,
+        load_results,
+        plot_aggregate,
+        plot_profiles,
+        pool_runs,
+        results_table,
+    )
+    from superb.pipeline.statistics import aggregate_metrics
+
+    finished = [t for t in spec.trials if t.key in rows and "error" not in rows[t.key]]
+    parts = [f"# Sweep {spec.path.name}: {len(finished)} of {len(spec.trials)} trials finished"]
+    for setting in spec.settings:
+        trials = [t for t in finished if t.setting == setting]
+        if not trials:
+            continue
+        datasets = list(dict.fromkeys(t.options.dataset for t in trials))
+        pooled = [
+            pool_runs([load_results(t.run_dir) for t in trials if t.options.dataset == d], d)
+            for d in datasets
+        ]
+        stats = aggregate_metrics(pooled, reps=reps)
+        parts += [
+            f"## Setting `{setting}`",
+            "Each row pools the dataset's trials: one run per (dataset seed, training seed).",
+            results_table(pooled),
+            aggregate_table(stats),
+        ]
+        for plot in (plot_aggregate, plot_profiles):
+            name = plot.__name__.removeprefix("plot_")
+            if path := plot(stats, out / "plots" / f"{setting}-{name}.png"):
+                parts.append(f"![{setting} {name}]({path.relative_to(out)})")
+    parts += ["## Trials", _trials_table(spec, rows)]
+    if (record := out / "sweep.json").exists():
+        parts += ["## Invocations", _invocations_table(json.loads(record.read_text()))]
+    text = "\n\n".join(parts) + "\n"
+    write_text(out / "summary.md", text)
+    return text
+
+
+def _trials_table(spec: SweepSpec, rows: dict[str, Row]) -> str:
+    keys = [k for t in spec.trials if (row := rows.get(t.key)) for k in row.get("scores", {})]
+    columns = sorted(set(keys), key=lambda k: Column.parse(k).order)
+    table = []
+    for trial in spec.trials:
+        row = rows.get(trial.key)
+        if row is None:
+            table.append([trial.key, "not run", *[""] * len(columns)])
+        elif "error" in row:
+            table.append([trial.key, f"failed: {row['error']}", *[""] * len(columns)])
+        else:
+            scores = row["scores"]
+            cells = ["" if scores.get(c) is None else f"{scores[c]:.0f}" for c in columns]
+            table.append([trial.key, f"{row['seconds']:.0f}", *cells])
+    names = [Column.parse(c).name for c in columns]
+    return markdown_table(["trial", "wall s", *names], table)
+
+
+def _invocations_table(record: dict[str, Any]) -> str:
+    rows = [
+        [
+            i["started"],
+            i["engine"] + (f" ({i['address']})" if i.get("address") else ""),
+            i["concurrent_trials"],
+            i["trials_run"],
+            f"{i['wall_seconds'] / 60:.1f}",
+        ]
+        for i in record["invocations"]
+    ]
+    return markdown_table(["started", "engine", "at once", "trials run", "wall min"], rows)

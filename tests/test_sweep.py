@@ -1,0 +1,270 @@
+"""`superb sweep`: the spec and its trials, a 2 x 2 sweep on local Ray checked against plain
+`superb run`, a killed sweep resumed, and the in-process fallback without Ray."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from superb.errors import SuperbError
+from superb.pipeline.sweep_spec import spec_from_fields
+from tests.conftest import TINY_SETTINGS, invoke, tiny_overrides
+
+DATASETS = ["pointmaze-medium-stitch-singletask", "pointmaze-medium-stitch-singletask-task2"]
+TINY_SPEC = f"""
+datasets = {json.dumps(DATASETS)}
+methods = "bc,rvs,superb"
+iterations = "1"
+seeds = [0, 1]
+data_size = 2000
+episodes = 2
+set = {json.dumps(list(TINY_SETTINGS))}
+"""
+
+
+def comparable(results: dict) -> dict:
+    """A run's records and labels without wall times."""
+    records = {
+        column: [{k: v for k, v in r.items() if k != "seconds"} for r in column_records]
+        for column, column_records in results["records"].items()
+    }
+    return {"records": records, "labels": results["label_statistics"]}
+
+
+def read(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+@pytest.fixture(scope="module")
+def data_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("data")
+
+
+@pytest.fixture
+def env_data(data_home: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("SUPERB_DATA", str(data_home))
+    return data_home
+
+
+def write_spec(folder: Path, text: str = TINY_SPEC) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "tiny.toml"
+    path.write_text(text)
+    return path
+
+
+# ---------------------------------------------------------------------------- the spec
+def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> None:
+    fields = {
+        "datasets": ["a-maze", "b/c.hdf5"],
+        "methods": ["bc", "superb"],
+        "iterations": [1, 2],
+        "data_seeds": "3:5",
+        "seeds": 2,
+        "set": ["qrn.epochs=2"],
+        "settings": {"base": {}, "min": {"set": ["augment.aggregate=min"], "seeds": [7]}},
+    }
+    # the datasets need not exist to expand a spec: only the trials' options are checked
+    spec = spec_from_fields(fields, tmp_path / "s.toml", tmp_path / "out")
+    keys = [t.key for t in spec.trials]
+    expected = [
+        f"{s}/{d}/data{ds}-seed{seed}"
+        for seed in (0, 1, 7)
+        for s in ("base", "min")
+        if (seed == 7) == (s == "min")
+        for d in ("a-maze", "b/c.hdf5")
+        for ds in (3, 4)
+    ]
+    assert keys == expected  # training seeds outermost, then settings, datasets, data seeds
+    base = spec.trials[0]
+    assert base.options.methods == "bc,superb" and base.options.iterations == "1,2"
+    assert base.options.overrides == ("qrn.epochs=2",)
+    minimum = next(t for t in spec.trials if t.setting == "min")
+    assert minimum.options.overrides == ("qrn.epochs=2", "augment.aggregate=min")
+    assert minimum.run_dir == (tmp_path / "out/runs/min/a-maze/data3-seed7").resolve()
+    assert [t.run_dir.parent.name for t in spec.trials[:4]] == ["a-maze"] * 2 + ["c.hdf5"] * 2
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"datasets": ["x"], "epochs": 3}, "field 'epochs': unknown"),
+        ({}, "field 'datasets': must be a non-empty list"),
+        ({"datasets": ["x"], "resources": {"cpu": 0}}, "field 'resources.cpu': must be positive"),
+        ({"datasets": ["x"], "resources": {"cpus": 1}}, "field 'resources.cpus': unknown"),
+        ({"datasets": ["x"], "seeds": [1, -1]}, "field 'seeds': must be distinct integers"),
+        ({"datasets": ["x"], "data_seeds": "5:2"}, "field 'data_seeds': '5:2' names no seed"),
+        (
+            {"datasets": ["x"], "settings": {"m": {"set": "augment.aggregate=min"}}},
+            "field 'settings.m.set': must be a list of strings",
+        ),
+        ({"datasets": ["x"], "settings": {"a/b": {}}}, "field 'settings.a/b': not usable"),
+        (
+            {"datasets": ["x"], "methods": "bc,nope"},
+            "setting 'default', dataset 'x': unknown method 'nope'",
+        ),
+        (
+            {"datasets": ["x"], "set": ["qrn.nope=1"]},
+            "setting 'default', dataset 'x': ",
+        ),
+        ({"datasets": ["p/x.npz", "q/x.npz"]}, "would share the run directory"),
+    ],
+)
+def test_bad_spec_fields_name_the_file_and_the_field(
+    tmp_path: Path, fields: dict, message: str
+) -> None:
+    with pytest.raises(SuperbError) as info:
+        spec_from_fields(fields, Path("sweep.toml"), tmp_path)
+    assert str(info.value).startswith("sweep.toml: ")
+    assert message in str(info.value)
+
+
+# ---------------------------------------------------------------------------- on Ray
+@pytest.fixture(scope="module")
+def ray_sweep(tmp_path_factory: pytest.TempPathFactory, data_home: Path) -> tuple[Path, str]:
+    """The 2 x 2 tiny sweep on local Ray, run once (in a subprocess, as a user runs it)."""
+    pytest.importorskip("ray")
+    folder = tmp_path_factory.mktemp("ray")
+    spec = write_spec(folder)
+    env = {**os.environ, "SUPERB_DATA": str(data_home)}
+    command = [sys.executable, "-m", "superb.pipeline.cli", "sweep", str(spec), "--quiet"]
+    done = subprocess.run(
+        [*command, "--out", str(folder / "out"), "--bootstrap-reps", "200"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return folder / "out", done.stdout
+
+
+def test_ray_sweep_writes_a_run_directory_per_trial_equal_to_superb_run(
+    ray_sweep: tuple[Path, str],
+    env_data: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out, stdout = ray_sweep
+    runs = sorted(out.glob("runs/default/*/data0-seed*"))
+    assert [f"{r.parent.name}/{r.name}" for r in runs] == [
+        f"{d}/data0-seed{s}" for d in sorted(DATASETS) for s in (0, 1)
+    ]
+    for run_dir in runs:
+        for name in (
+            "config.json",
+            "results.json",
+            "seed-{}/labels.npz",
+            "seed-{}/policy-sb1.msgpack",
+        ):
+            assert (run_dir / name.format(run_dir.name[-1])).is_file(), (run_dir, name)
+    # the oracle: the same trial as a plain `superb run` in this process
+    trial = out / "runs/default/pointmaze-medium-stitch-singletask-task2/data0-seed1"
+    invoke(
+        [
+            "run", "--dataset", DATASETS[1], "--methods", "bc,rvs,superb", "--iterations", "1",
+            "--seeds", "1:2", "--data-size", "2000", "--episodes", "2",
+            "--runs-dir", str(tmp_path / "runs"), "--quiet", *tiny_overrides(),
+        ],
+        capsys,
+    )  # fmt: skip
+    (plain,) = (tmp_path / "runs").iterdir()
+    assert comparable(read(trial / "results.json")) == comparable(read(plain / "results.json"))
+    # the rows: one per trial, the last score of each column as its run directory records it
+    rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert len(rows) == 4
+    for row in rows:
+        results = read(Path(row["run_dir"]) / "results.json")
+        assert row["scores"] == {c: r[0]["last"]["score"] for c, r in results["records"].items()}
+    (invocation,) = read(out / "sweep.json")["invocations"]
+    assert invocation["engine"] == "ray" and invocation["trials_run"] == 4
+    assert stdout.count("] default/") == 4  # one progress line per finished trial
+    summary = (out / "summary.md").read_text()
+    assert "# Sweep tiny.toml: 4 of 4 trials finished" in summary
+    for dataset in DATASETS:
+        assert f"| {dataset} (2 seeds) " in summary  # each dataset's two trials pooled
+    assert "Aggregate over 2 datasets x 2 seeds" in summary and "IQM" in summary
+    assert (out / "plots/default-aggregate.png").stat().st_size > 1000
+    # `superb report` works on a trial's run directory as on any run
+    report = invoke(["report", str(trial), "--bootstrap-reps", "50"], capsys)
+    assert DATASETS[1] in report
+
+
+def test_killed_ray_sweep_resumes_with_the_same_command(
+    ray_sweep: tuple[Path, str], data_home: Path, tmp_path: Path
+) -> None:
+    spec = write_spec(tmp_path)
+    out = tmp_path / "out"
+    env = {**os.environ, "SUPERB_DATA": str(data_home)}
+    command = [sys.executable, "-m", "superb.pipeline.cli", "sweep", str(spec), "--quiet"]
+    command += ["--out", str(out), "--bootstrap-reps", "50"]
+    process = subprocess.Popen(
+        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and process.poll() is None:
+        if list(out.glob("runs/*/*/*/results.json")):
+            break
+        time.sleep(0.1)
+    assert process.poll() is None, "the sweep ended before it could be killed"
+    os.killpg(process.pid, signal.SIGKILL)  # the driver and the workers it started
+    process.wait()
+    time.sleep(3)  # Ray's orphaned workers notice their raylet is gone and exit
+    finished = len(list(out.glob("runs/*/*/*/results.json")))
+    assert 1 <= finished < 4
+    resumed = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"4 trials: {finished} finished" in resumed.stdout
+    assert resumed.stdout.count("] default/") == 4 - finished  # only the rest ran
+    uninterrupted, _ = ray_sweep
+    for run_dir in sorted(out.glob("runs/default/*/*")):
+        same = uninterrupted / run_dir.relative_to(out)
+        assert comparable(read(run_dir / "results.json")) == comparable(read(same / "results.json"))
+
+
+# ---------------------------------------------------------------------------- without Ray
+def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
+    env_data: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import superb.pipeline.sweep as sweep
+
+    monkeypatch.setattr(sweep, "ray_available", lambda: False)
+    one = TINY_SPEC.replace(json.dumps(DATASETS), json.dumps(DATASETS[:1])).replace(
+        "seeds = [0, 1]", "seeds = [0]"
+    )
+    spec = write_spec(tmp_path, one)
+    out = tmp_path / "out"
+    printed = invoke(
+        ["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"], capsys
+    )
+    assert "Ray is not installed" in printed and "one after another" in printed
+    assert read(out / "sweep.json")["invocations"][0]["engine"] == "serial"
+    assert (out / "runs/default" / DATASETS[0] / "data0-seed0/results.json").is_file()
+    again = invoke(
+        ["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"], capsys
+    )
+    assert "1 trials: 1 finished, 0 to resume, 0 new" in again
+    assert len(read(out / "sweep.json")["invocations"]) == 1  # nothing ran the second time
+
+    from superb.pipeline.cli import main
+
+    spec.write_text(one.replace("episodes = 2", "episodes = 3"))
+    with pytest.raises(SystemExit) as info:
+        main(["sweep", str(spec), "--out", str(out), "--quiet"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "config.json: field 'digest'" in err and "started with other settings" in err
+    with pytest.raises(SystemExit):
+        main(["sweep", str(spec), "--out", str(out), "--engine", "ray"])
+    assert "Ray is not installed" in capsys.readouterr().err
