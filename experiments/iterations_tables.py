@@ -1,11 +1,11 @@
-"""Tables and plot of issue 18's study (``iterations.py``): fixed N = 1..4 against SB(auto),
+"""Tables and plot of issue 18's study (``iterations.toml``): fixed N = 1..4 against SB(auto),
 free against bounded return-model head.
 
 SB(auto) is evaluated here, from each run's saved labels, with the default stopping rule
 (``superb.core.stopping``, at most 4 iterations): its score is the score of the SB(N) column it
 picks, which is the policy ``--iterations auto`` trains (same seed, same labels).
 
-    .venv/bin/python experiments/iterations_tables.py /tmp/iters /tmp/iters-b \\
+    .venv/bin/python experiments/iterations_tables.py /tmp/iters \\
         --out experiments/iterations
 """
 
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from screen_demo import load_rows
+from rows import load_rows
 
 from superb.core.stopping import StoppingRule, choose_iterations
 from superb.pipeline.config import AugmentConfig
@@ -250,7 +250,12 @@ def write_all(out: Path, rows: list[dict[str, Any]]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("sources", nargs="+", type=Path, help="study output folders")
+    parser.add_argument(
+        "sources",
+        nargs="+",
+        type=Path,
+        help="sweep folders of iterations.toml (or rows.jsonl folders)",
+    )
     parser.add_argument("--out", type=Path, default=Path("experiments/iterations"))
     opts = parser.parse_args()
     rows = [row for source in opts.sources for row in load_rows(source)]

@@ -1,5 +1,5 @@
 """How the stopping rule's settings were chosen (issue 18): the rule's tuning set is the 54+
-held-out runs of ``heldout.py`` (issue 12: SB(1..3), training seeds 3-4, dataset seeds 3-5),
+held-out runs of ``heldout.toml`` (issue 12: SB(1..3), training seeds 3-4, dataset seeds 3-5),
 whose run directories keep every iteration's labels.
 
 For each run, the reach after every iteration is computed from ``seed-S/labels.npz``; then for
@@ -7,17 +7,21 @@ each candidate ``(target, min_gain)`` the rule's pick (at most 3 iterations, all
 have) and the success of the picked SB(N). Averages weigh each task equally. The chosen
 setting is then reported on other seeds and tasks by ``iterations.py``.
 
-    .venv/bin/python experiments/stopping_tuning.py /tmp/heldout/runs
+    .venv/bin/python experiments/stopping_tuning.py /tmp/heldout
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rows import short_task
 
 from superb.core.stopping import StoppingRule, choose_iterations
 
@@ -26,26 +30,26 @@ GAINS = (0.0, 0.01, 0.03)
 
 
 def load_runs(root: Path) -> list[dict]:
+    """Every run directory under ``root`` (a sweep folder, or an older runner's runs/)."""
     runs = []
-    for job in sorted(root.iterdir()):
-        found = sorted(job.glob("2*/results.json"))
-        if not found:
-            continue
-        results = json.loads(found[-1].read_text())
+    for path in sorted(root.rglob("results.json")):
+        results = json.loads(path.read_text())
         seed = results["seeds"][0]
-        saved = np.load(found[-1].parent / f"seed-{seed}" / "labels.npz")
+        saved = np.load(path.parent / f"seed-{seed}" / "labels.npz")
         labels = [saved[f"labels_{n}"] for n in range(10) if f"labels_{n}" in saved.files]
         success = {
             c: 100.0 * float((results["records"][c][0]["last"] or {}).get("success", np.nan))
             for c in results["columns"]
         }
-        runs.append({"task": job.name.split("-d")[0], "labels": labels, "success": success})
+        runs.append({"task": short_task(results["dataset"]), "labels": labels, "success": success})
     return runs
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("runs", type=Path, help="heldout.py's runs/ folder")
+    parser.add_argument(
+        "runs", type=Path, help="a heldout.toml sweep folder (or an older runs/ folder)"
+    )
     opts = parser.parse_args()
     runs = load_runs(opts.runs)
     most = min(len(r["labels"]) - 1 for r in runs)

@@ -126,6 +126,33 @@ def test_bad_spec_fields_name_the_file_and_the_field(
     assert message in str(info.value)
 
 
+def test_only_keeps_the_named_settings(tmp_path: Path) -> None:
+    fields = {"datasets": ["x"], "settings": {"a": {}, "b": {"seeds": [1, 2]}, "c": {}}}
+    spec = spec_from_fields(fields, Path("s.toml"), tmp_path).only(["c", "b"])
+    assert spec.settings == ("b", "c")  # in the spec's order
+    assert [t.key for t in spec.trials] == ["c/x/data0-seed0", "b/x/data0-seed1", "b/x/data0-seed2"]
+    with pytest.raises(SuperbError, match=r"s\.toml: field 'settings': no setting 'd'"):
+        spec.only(["d"])
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize(
+    ("name", "trials"),
+    [("heldout", 9 * 3 * 3), ("iterations", 10 * 3 + 10 * 1), ("screen", None), ("study", None)],
+)
+def test_the_projects_own_study_specs_expand(tmp_path: Path, name: str, trials: int | None) -> None:
+    from superb.pipeline.sweep_spec import load_spec
+
+    path = ROOT / "experiments" / f"{name}.toml"
+    spec = load_spec(path, tmp_path)
+    headers = path.read_text().count("\n[settings.")
+    assert len(spec.settings) == max(1, headers)
+    if trials is not None:
+        assert len(spec.trials) == trials
+
+
 # ---------------------------------------------------------------------------- on Ray
 @pytest.fixture(scope="module")
 def ray_sweep(tmp_path_factory: pytest.TempPathFactory, data_home: Path) -> tuple[Path, str]:

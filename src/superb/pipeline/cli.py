@@ -738,6 +738,9 @@ def sweep(
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="List the trials and their state; run nothing.")
     ] = False,
+    settings: Annotated[
+        str | None, typer.Option(help="Comma list: run only these of the spec's settings.")
+    ] = None,
     max_trials: Annotated[
         int | None,
         typer.Option(min=1, help="Run only the first N unfinished trials (a first pass)."),
@@ -755,6 +758,8 @@ def sweep(
     _setup_logging(True, "warning")
     out = out if out is not None else Path("sweeps") / spec_file.stem
     spec = load_spec(spec_file, out)
+    if settings is not None:
+        spec = spec.only([name.strip() for name in settings.split(",") if name.strip()])
     if dry_run:
         rows = [[t.key, trial_status(t), str(t.run_dir)] for t in spec.trials]
         typer.echo(markdown_table(["trial", "state", "run directory"], rows))

@@ -117,6 +117,17 @@ class SweepSpec:
     settings: tuple[str, ...]
     trials: tuple[Trial, ...]
 
+    def only(self, names: list[str]) -> SweepSpec:
+        """The same spec with only the named settings (``superb sweep --settings``)."""
+        if unknown := [n for n in names if n not in self.settings]:
+            raise SuperbError(
+                f"{self.path}: field 'settings': no setting '{unknown[0]}' "
+                f"(the spec has {', '.join(self.settings)})"
+            )
+        trials = tuple(t for t in self.trials if t.setting in names)
+        settings = tuple(s for s in self.settings if s in names)
+        return SweepSpec(self.path, self.resources, settings, trials)
+
 
 def load_spec(path: Path, out: Path) -> SweepSpec:
     """The spec in ``path`` with its trials' run directories under ``out``."""
