@@ -267,22 +267,22 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
     import superb.pipeline.sweep as sweep
 
     monkeypatch.setattr(sweep, "ray_available", lambda: False)
-    one = TINY_SPEC.replace(json.dumps(DATASETS), json.dumps(DATASETS[:1])).replace(
-        "seeds = [0, 1]", "seeds = [0]"
-    )
+    one = TINY_SPEC.replace(json.dumps(DATASETS), json.dumps(DATASETS[:1]))
     spec = write_spec(tmp_path, one)
     out = tmp_path / "out"
-    printed = invoke(
-        ["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"], capsys
-    )
+    args = ["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"]
+    printed = invoke([*args, "--max-trials", "1"], capsys)
+    assert "2 trials: 0 finished, 0 to resume, 2 new; running 1 (--max-trials)" in printed
     assert "Ray is not installed" in printed and "one after another" in printed
-    assert read(out / "sweep.json")["invocations"][0]["engine"] == "serial"
-    assert (out / "runs/default" / DATASETS[0] / "data0-seed0/results.json").is_file()
-    again = invoke(
-        ["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"], capsys
-    )
-    assert "1 trials: 1 finished, 0 to resume, 0 new" in again
-    assert len(read(out / "sweep.json")["invocations"]) == 1  # nothing ran the second time
+    (invocation,) = read(out / "sweep.json")["invocations"]
+    assert invocation["engine"] == "serial" and invocation["trials_run"] == 1
+    runs = out / "runs/default" / DATASETS[0]
+    assert (runs / "data0-seed0/results.json").is_file() and not (runs / "data0-seed1").exists()
+    again = invoke(args, capsys)
+    assert "2 trials: 1 finished, 0 to resume, 1 new" in again
+    assert (runs / "data0-seed1/results.json").is_file()
+    assert invoke(args, capsys).count("] default/") == 0  # all finished: nothing runs
+    assert len(read(out / "sweep.json")["invocations"]) == 2
 
     from superb.pipeline.cli import main
 
@@ -295,3 +295,6 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
     with pytest.raises(SystemExit):
         main(["sweep", str(spec), "--out", str(out), "--engine", "ray"])
     assert "Ray is not installed" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["sweep", str(spec), "--out", str(out), "--settings", "nope"])
+    assert "no setting 'nope' (the spec has default)" in capsys.readouterr().err

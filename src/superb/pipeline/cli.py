@@ -766,7 +766,15 @@ def sweep(
         cpu, gpu = spec.resources.cpu, spec.resources.gpu
         typer.echo(f"{len(rows)} trials; per trial: {cpu:g} CPU, {gpu:g} GPU")
         return
-    rows = run_sweep(spec, out, engine=engine, address=address, progress=not quiet, echo=typer.echo)
+    rows = run_sweep(
+        spec,
+        out,
+        engine=engine,
+        address=address,
+        max_trials=max_trials,
+        progress=not quiet,
+        echo=typer.echo,
+    )
     text = write_summary(spec, out, rows, reps=bootstrap_reps)
     typer.echo("")
     typer.echo(text)
