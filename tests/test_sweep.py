@@ -99,6 +99,7 @@ def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> 
         ({}, "field 'datasets': must be a non-empty list"),
         ({"datasets": ["x"], "resources": {"cpu": 0}}, "field 'resources.cpu': must be positive"),
         ({"datasets": ["x"], "resources": {"cpus": 1}}, "field 'resources.cpus': unknown"),
+        ({"datasets": ["x"], "resources": {"pin_cores": 1}}, "'resources.pin_cores': must be true"),
         ({"datasets": ["x"], "seeds": [1, -1]}, "field 'seeds': must be distinct integers"),
         ({"datasets": ["x"], "data_seeds": "5:2"}, "field 'data_seeds': '5:2' names no seed"),
         (
@@ -298,3 +299,48 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
     with pytest.raises(SystemExit):
         main(["sweep", str(spec), "--out", str(out), "--settings", "nope"])
     assert "no setting 'nope' (the spec has default)" in capsys.readouterr().err
+
+
+PIN = """
+import json, os, sys
+from pathlib import Path
+from superb.pipeline.sweep import pin_to_free_cores
+cores = pin_to_free_cores(int(sys.argv[1]), Path(sys.argv[2]))
+print(json.dumps({"given": cores, "bound": sorted(os.sched_getaffinity(0))}), flush=True)
+sys.stdin.read()  # hold the cores until the test closes stdin
+"""
+
+
+def test_each_worker_gets_cores_no_other_worker_holds(tmp_path: Path) -> None:
+    available = sorted(os.sched_getaffinity(0))
+    width = max(1, len(available) // 2)
+    slots = len(available) // width
+    holders = [
+        subprocess.Popen(
+            [sys.executable, "-c", PIN, str(width), str(tmp_path)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(slots + 1)
+    ]
+    try:
+        lines = [h.stdout.readline() for h in holders]  # type: ignore[union-attr]
+    finally:
+        for holder in holders:
+            holder.communicate("", timeout=60)
+    reports = [json.loads(line) for line in lines]
+    given = [r["given"] for r in reports if r["given"] is not None]
+    assert len(given) == slots and len(reports) - len(given) == 1  # one process too many
+    assert sorted(c for cores in given for c in cores) == available[: slots * width]
+    for report in reports:  # bound to exactly the cores given, or (none given) to them all
+        assert report["bound"] == (report["given"] or available)
+    # the slots are free again once their holders have exited
+    again = subprocess.run(
+        [sys.executable, "-c", PIN, str(width), str(tmp_path)],
+        input="",
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert json.loads(again.stdout)["given"] == available[:width]

@@ -10,8 +10,11 @@ spec was edited: the old stages would mix with the new).
 
 With Ray (``pip install 'superb[ray]'``) the trials are Tune trials: ``ray.init()`` on this
 machine by default (one trial per ``resources.cpu`` cores), or ``address`` to join a running
-cluster. Each trial's JAX gets as many threads as the CPUs it asked for, so that two trials
-on two cores do not fight over both.
+cluster. Workers are not bound to cores by default: XLA then uses every core of the machine
+in each trial, exactly as ``superb run`` does, so a trial's numbers equal a plain run's on the
+same machine (XLA's results depend on its thread count). ``resources.pin_cores = true`` binds
+each worker to cores of its own (:func:`pin_to_free_cores`): no oversubscription on a
+many-core machine, at the price of numbers that equal a run on that many cores instead.
 
 Outputs, written atomically: ``OUT/trials.jsonl`` (one row per finished trial: its scores and
 wall time), ``OUT/summary.md`` (per setting, the Table-1 table pooled over dataset and
@@ -21,6 +24,7 @@ training seeds and rliable's aggregates over datasets; then every trial), ``OUT/
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -165,23 +169,59 @@ def run_serial(trials: list[Trial], on_done: OnDone, progress: bool) -> None:
 
 
 def thread_env(cpus: float) -> dict[str, str]:
-    """Environment for a trial's process: XLA (JAX's CPU backend), OpenMP and BLAS limited to
-    the trial's CPUs."""
+    """Environment for a trial's process: OpenMP and BLAS limited to the trial's CPUs."""
     threads = str(max(1, int(cpus)))
-    xla = os.environ.get("XLA_FLAGS", "")
-    xla += f" --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads={threads}"
-    return {
-        "XLA_FLAGS": xla.strip(),
-        "OMP_NUM_THREADS": threads,
-        "OPENBLAS_NUM_THREADS": threads,
-        "MKL_NUM_THREADS": threads,
-    }
+    return {"OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
+
+
+_held_cores: list[Any] = []  # the open lock of this process's cores (held for its lifetime)
+
+
+def pin_to_free_cores(cpus: float, lock_dir: Path | None = None) -> list[int] | None:
+    """Bind this process to ``cpus`` cores of this machine that no other sweep worker holds;
+    the cores, or None when all are taken (the process then runs unbound).
+
+    XLA's CPU backend sizes its thread pool to the cores a process may use and has no flag
+    for it, so two unbound trials on two cores each run two compute threads and fight over
+    both. Cores go in slots of ``cpus``; a slot is held by an exclusive lock on a file, which
+    the system releases when the process dies. Must run before JAX computes anything here."""
+    import fcntl
+    import tempfile
+
+    if _held_cores:  # a reused Ray worker keeps its cores
+        return sorted(os.sched_getaffinity(0))
+    available = sorted(os.sched_getaffinity(0))
+    width = max(1, int(cpus))
+    folder = lock_dir or Path(tempfile.gettempdir()) / "superb-sweep-cores"
+    folder.mkdir(parents=True, exist_ok=True)
+    for slot in range(len(available) // width):
+        handle = (folder / f"slot-{slot}-of-{width}.lock").open("w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        cores = available[slot * width : (slot + 1) * width]
+        _bind_every_thread(cores)
+        _held_cores.append(handle)
+        return cores
+    return None
+
+
+def _bind_every_thread(cores: list[int]) -> None:
+    """``sched_setaffinity`` binds one thread; bind each thread this process already has (a
+    Ray worker runs the trial in a thread of its own; threads started later inherit)."""
+    for task in Path("/proc/self/task").iterdir():
+        with contextlib.suppress(OSError, ValueError):  # a thread that ended meanwhile
+            os.sched_setaffinity(int(task.name), cores)
 
 
 def _ray_trainable(config: dict[str, Any]) -> None:
     """A Tune trial: one sweep trial in this Ray worker, its row reported as JSON."""
     from ray import tune
 
+    if config["pin_cores"]:
+        pin_to_free_cores(config["cpus"])
     logging.getLogger("superb").setLevel(logging.WARNING)
     row = execute_trial(Trial.from_json(config["trial"]), progress=False)
     tune.report({"row": json.dumps(jsonio.strict_json(row))})
@@ -228,6 +268,8 @@ def run_ray(
     trainable = tune.with_resources(_ray_trainable, {"cpu": resources.cpu, "gpu": resources.gpu})
     space = {
         "trial": tune.grid_search([t.to_json() for t in trials]),
+        "cpus": resources.cpu,
+        "pin_cores": resources.pin_cores,
     }
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     tuner = tune.Tuner(

@@ -18,6 +18,7 @@ override any of them::
     [resources]                        # per trial: Ray's resources
     cpu = 1
     gpu = 0
+    pin_cores = false                  # true: each worker bound to cores of its own
     [settings.default]                 # the named settings (none: one setting, "default")
     [settings.min]
     set = ["augment.aggregate=min"]    # added to the spec's own set
@@ -65,10 +66,12 @@ TOP_KEYS = (*RUN_KEYS, "resources", "settings")
 
 @dataclass(frozen=True)
 class Resources:
-    """What one trial asks of Ray (and how many threads its JAX may use)."""
+    """What one trial asks of Ray. ``pin_cores``: bind each Ray worker to ``cpu`` cores of
+    its own (see :func:`superb.pipeline.sweep.pin_to_free_cores`)."""
 
     cpu: float = 1.0
     gpu: float = 0.0
+    pin_cores: bool = False
 
 
 @dataclass(frozen=True)
@@ -175,8 +178,11 @@ def _refuse_unknown(fields: dict[str, Any], allowed: tuple[str, ...], where: str
 def _resources(fields: Any, where: str) -> Resources:
     if not isinstance(fields, dict):
         raise SuperbError(f"{where}: field 'resources': must be a table (cpu, gpu)")
-    _refuse_unknown(fields, ("cpu", "gpu"), where, "resources.")
-    values = {}
+    _refuse_unknown(fields, ("cpu", "gpu", "pin_cores"), where, "resources.")
+    pin = fields.get("pin_cores", False)
+    if not isinstance(pin, bool):
+        raise SuperbError(f"{where}: field 'resources.pin_cores': must be true or false")
+    values: dict[str, Any] = {"pin_cores": pin}
     for key in ("cpu", "gpu"):
         value = fields.get(key, getattr(Resources(), key))
         if (
