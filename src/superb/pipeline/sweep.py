@@ -169,7 +169,7 @@ def run_serial(trials: list[Trial], on_done: OnDone, progress: bool) -> None:
 
 
 def thread_env(cpus: float) -> dict[str, str]:
-    """Environment for a trial's process: OpenMP and BLAS limited to the trial's CPUs."""
+    """Environment for a bound worker: OpenMP and BLAS limited to the trial's CPUs."""
     threads = str(max(1, int(cpus)))
     return {"OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
 
@@ -241,7 +241,8 @@ def run_ray(
 
     keep = ("SUPERB_DATA", "JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")
     env = {k: os.environ[k] for k in keep if k in os.environ}
-    env.update(thread_env(resources.cpu))
+    if resources.pin_cores:
+        env.update(thread_env(resources.cpu))
     started = not ray.is_initialized()
     if started:
         ray.init(
