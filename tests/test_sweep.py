@@ -283,6 +283,9 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
     assert "2 trials: 1 finished, 0 to resume, 1 new" in again
     assert (runs / "data0-seed1/results.json").is_file()
     assert invoke(args, capsys).count("] default/") == 0  # all finished: nothing runs
+    (out / "summary.md").unlink()
+    only_summary = invoke([*args, "--max-trials", "0"], capsys)
+    assert "running 0 (--max-trials)" in only_summary and (out / "summary.md").is_file()
     assert len(read(out / "sweep.json")["invocations"]) == 2
 
     from superb.pipeline.cli import main

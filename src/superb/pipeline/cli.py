@@ -743,7 +743,11 @@ def sweep(
     ] = None,
     max_trials: Annotated[
         int | None,
-        typer.Option(min=1, help="Run only the first N unfinished trials (a first pass)."),
+        typer.Option(
+            min=0,
+            help="Run only the first N unfinished trials (a first pass); 0: only rewrite the "
+            "summary from the finished ones.",
+        ),
     ] = None,
     bootstrap_reps: Annotated[
         int, typer.Option(min=1, help="Bootstrap resamples for the summary's rliable CIs.")

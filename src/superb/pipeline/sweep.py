@@ -319,7 +319,8 @@ def run_sweep(
     counts = {s: sum(v == s for v in statuses.values()) for s in ("done", "partial", "new")}
     echo(
         f"{len(spec.trials)} trials: {counts['done']} finished, {counts['partial']} to resume, "
-        f"{counts['new']} new" + (f"; running {len(pending)} (--max-trials)" if max_trials else "")
+        f"{counts['new']} new"
+        + (f"; running {len(pending)} (--max-trials)" if max_trials is not None else "")
     )
     rows = {t.key: execute_trial(t) for t in spec.trials if statuses[t.key] == "done"}
     use_ray = bool(pending) and engine != "serial" and has_ray
