@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -63,7 +64,10 @@ def write_spec(folder: Path, text: str = TINY_SPEC) -> Path:
 # ---------------------------------------------------------------------------- the spec
 def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> None:
     fields = {
-        "datasets": ["a-maze", "b/c.hdf5"],
+        "datasets": [
+            "pointmaze-medium-stitch-singletask",
+            "pointmaze-large-stitch-singletask-task2",
+        ],
         "methods": ["bc", "superb"],
         "iterations": [1, 2],
         "data_seeds": "3:5",
@@ -71,7 +75,7 @@ def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> 
         "set": ["qrn.epochs=2"],
         "settings": {"base": {}, "min": {"set": ["augment.aggregate=min"], "seeds": [7]}},
     }
-    # the datasets need not exist to expand a spec: only the trials' options are checked
+    # expanding a spec generates nothing: only the trials' options are checked
     spec = spec_from_fields(fields, tmp_path / "s.toml", tmp_path / "out")
     keys = [t.key for t in spec.trials]
     expected = [
@@ -79,7 +83,7 @@ def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> 
         for seed in (0, 1, 7)
         for s in ("base", "min")
         if (seed == 7) == (s == "min")
-        for d in ("a-maze", "b/c.hdf5")
+        for d in ("pointmaze-medium-stitch-singletask", "pointmaze-large-stitch-singletask-task2")
         for ds in (3, 4)
     ]
     assert keys == expected  # training seeds outermost, then settings, datasets, data seeds
@@ -88,8 +92,9 @@ def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> 
     assert base.options.overrides == ("qrn.epochs=2",)
     minimum = next(t for t in spec.trials if t.setting == "min")
     assert minimum.options.overrides == ("qrn.epochs=2", "augment.aggregate=min")
-    assert minimum.run_dir == (tmp_path / "out/runs/min/a-maze/data3-seed7").resolve()
-    assert [t.run_dir.parent.name for t in spec.trials[:4]] == ["a-maze"] * 2 + ["c.hdf5"] * 2
+    folder = tmp_path / "out/runs/min/pointmaze-medium-stitch-singletask/data3-seed7"
+    assert minimum.run_dir == folder.resolve()
+    assert [t.options.data_seed for t in spec.trials[:4]] == [3, 4, 3, 4]
 
 
 @pytest.mark.parametrize(
@@ -116,6 +121,12 @@ def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> 
             "setting 'default', dataset 'x': ",
         ),
         ({"datasets": ["p/x.npz", "q/x.npz"]}, "would share the run directory"),
+        ({"datasets": ["x", "y", "x"]}, "field 'datasets': 'x' is listed twice"),
+        ({"datasets": ["."]}, "field 'datasets': '.' names no dataset"),
+        ({"datasets": ["d/x.hdf5"], "data_seeds": [0, 1]}, "'data_seeds': 'd/x.hdf5' is not gen"),
+        ({"datasets": ["d/x.hdf5"], "data_size": 1000}, "'data_size': 'd/x.hdf5' is not gen"),
+        ({"datasets": ["x"], "set": "a=1", "settings": {"m": {}}}, "field 'set': must be a list"),
+        ({"datasets": ["x"], "settings": {1: {}}}, "setting names must be text, got 1"),
     ],
 )
 def test_bad_spec_fields_name_the_file_and_the_field(
@@ -128,7 +139,7 @@ def test_bad_spec_fields_name_the_file_and_the_field(
 
 
 def test_only_keeps_the_named_settings(tmp_path: Path) -> None:
-    fields = {"datasets": ["x"], "settings": {"a": {}, "b": {"seeds": [1, 2]}, "c": {}}}
+    fields = {"datasets": ["x"], "settings": {"a": {}, "b": {"seeds": [1, 2]}, "c": {}}}  # a path
     spec = spec_from_fields(fields, Path("s.toml"), tmp_path).only(["c", "b"])
     assert spec.settings == ("b", "c")  # in the spec's order
     assert [t.key for t in spec.trials] == ["c/x/data0-seed0", "b/x/data0-seed1", "b/x/data0-seed2"]
@@ -246,11 +257,14 @@ def test_killed_ray_sweep_resumes_with_the_same_command(
     os.killpg(process.pid, signal.SIGKILL)  # the driver and the workers it started
     process.wait()
     time.sleep(3)  # Ray's orphaned workers notice their raylet is gone and exit
-    finished = len(list(out.glob("runs/*/*/*/results.json")))
-    assert 1 <= finished < 4
+    assert 1 <= len(list(out.glob("runs/*/*/*/results.json"))) < 4
     resumed = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
-    assert f"4 trials: {finished} finished" in resumed.stdout
+    counts = re.search(r"4 trials: (\d) finished, (\d) to resume, (\d) new", resumed.stdout)
+    assert counts is not None, resumed.stdout
+    finished, to_resume, new = map(int, counts.groups())
+    assert finished >= 1 and to_resume >= 1  # the killed trials started: they resume
+    assert finished + to_resume + new == 4
     assert resumed.stdout.count("] default/") == 4 - finished  # only the rest ran
     uninterrupted, _ = ray_sweep
     for run_dir in sorted(out.glob("runs/default/*/*")):
@@ -304,6 +318,40 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
     assert "no setting 'nope' (the spec has default)" in capsys.readouterr().err
 
 
+def test_a_failed_trial_is_reported_and_does_not_stop_the_others(
+    env_data: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import superb.pipeline.sweep as sweep
+    from superb.pipeline.cli import main
+
+    monkeypatch.setattr(sweep, "ray_available", lambda: False)
+    # a bounded return-model head needs clipped labels: refused when the run starts
+    text = TINY_SPEC.replace(json.dumps(DATASETS), json.dumps(DATASETS[:1])).replace(
+        "seeds = [0, 1]", "seeds = [0]"
+    )
+    text += (
+        '[settings.bad]\nset = ["qrn.head=bounded", "labels.clip_targets=false"]\n[settings.good]\n'
+    )
+    spec = write_spec(tmp_path, text)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as info:
+        main(["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"])
+    assert info.value.code == 2
+    printed, err = capsys.readouterr()
+    assert "bad/" in printed and "FAILED: qrn.head=bounded" in printed
+    assert "1 of 2 trials failed" in err
+    assert (out / "runs/good" / DATASETS[0] / "data0-seed0/results.json").is_file()
+    rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert [("error" in r, r["setting"]) for r in rows] == [(True, "bad"), (False, "good")]
+    assert (
+        "| bad/" in (out / "summary.md").read_text()
+        and "failed: qrn.head" in (out / "summary.md").read_text()
+    )
+
+
 PIN = """
 import json, os, sys
 from pathlib import Path
@@ -347,3 +395,35 @@ def test_each_worker_gets_cores_no_other_worker_holds(tmp_path: Path) -> None:
         timeout=60,
     )
     assert json.loads(again.stdout)["given"] == available[:width]
+
+
+def test_summary_pools_each_datasets_trials_and_aggregates_the_complete_ones(
+    tmp_path: Path,
+) -> None:
+    from superb.pipeline.sweep import trial_row, write_summary
+
+    fields = {"datasets": ["a-maze", "b-maze"], "methods": "bc", "seeds": [0, 1]}
+    spec = spec_from_fields(fields, tmp_path / "s.toml", tmp_path / "out")
+    scores = {"a-maze": [20.0, 60.0], "b-maze": [90.0]}  # b-maze's second trial has not run
+    rows = {}
+    for trial in spec.trials:
+        if trial.seed >= len(scores[trial.options.dataset]):
+            continue
+        score = scores[trial.options.dataset][trial.seed]
+        last = {"score": score, "final_distance": 1.5}
+        results = {
+            "dataset": trial.options.dataset, "columns": ["bc"], "seeds": [trial.seed],
+            "records": {"bc": [{"last": last, "best": last}]}, "score": "success",
+            "eval_episodes": 20, "wall_seconds": 7.0, "label_statistics": {},
+        }  # fmt: skip
+        trial.run_dir.mkdir(parents=True)
+        (trial.run_dir / "results.json").write_text(json.dumps(results))
+        rows[trial.key] = trial_row(trial, results)
+    text = write_summary(spec, tmp_path / "out", rows, reps=50)
+    assert "# Sweep s.toml: 3 of 4 trials finished" in text
+    assert "| a-maze (2 seeds) | 40.0 ± 20.0 (40.0) |" in text  # the two trials pooled
+    assert "| b-maze (1 seed)  | 90.0 ± 0.0 (90.0)  |" in text
+    assert "Aggregate over 1 dataset x 2 seeds" in text
+    assert "| BC     | 40.0 [20.0, 60.0] |" in text  # the mean of a-maze's two runs
+    assert "leaves out the datasets with fewer than 2 finished runs: b-maze (1)." in text
+    assert "| default/b-maze/data0-seed1 | not run |" in text

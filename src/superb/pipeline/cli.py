@@ -762,10 +762,10 @@ def sweep(
     _setup_logging(True, "warning")
     out = out if out is not None else Path("sweeps") / spec_file.stem
     spec = load_spec(spec_file, out)
-    if settings is not None:
-        spec = spec.only([name.strip() for name in settings.split(",") if name.strip()])
+    names = None if settings is None else [n.strip() for n in settings.split(",") if n.strip()]
     if dry_run:
-        rows = [[t.key, trial_status(t), str(t.run_dir)] for t in spec.trials]
+        chosen = spec if names is None else spec.only(names)
+        rows = [[t.key, trial_status(t), str(t.run_dir)] for t in chosen.trials]
         typer.echo(markdown_table(["trial", "state", "run directory"], rows))
         cpu, gpu = spec.resources.cpu, spec.resources.gpu
         typer.echo(f"{len(rows)} trials; per trial: {cpu:g} CPU, {gpu:g} GPU")
@@ -775,6 +775,7 @@ def sweep(
         out,
         engine=engine,
         address=address,
+        settings=names,
         max_trials=max_trials,
         progress=not quiet,
         echo=typer.echo,

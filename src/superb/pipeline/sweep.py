@@ -38,6 +38,7 @@ from typing import Any
 
 from superb.common import jsonio
 from superb.common.atomic import write_text
+from superb.common.jsonio import read_json
 from superb.common.tables import markdown_table
 from superb.errors import SuperbError
 from superb.pipeline.columns import Column
@@ -69,9 +70,8 @@ def ray_available() -> bool:
 
 
 def trial_status(trial: Trial) -> str:
-    """``done`` (results.json), ``partial`` (started: resumes) or ``new``; refuses a run
-    directory started with other settings than the trial's."""
-    from superb.common.jsonio import read_json
+    """``done`` (results.json), ``partial`` (started: resumes), ``new``, or ``edited``: its
+    run directory was started with other settings than the spec gives the trial now."""
     from superb.pipeline.job import make_job
     from superb.pipeline.rundir import config_digest
 
@@ -82,11 +82,7 @@ def trial_status(trial: Trial) -> str:
     if not isinstance(stored, dict) or stored.get("digest") != config_digest(
         *make_job(trial.options)
     ):
-        raise SuperbError(
-            f"{config_path}: field 'digest': trial {trial.key} was started with other "
-            "settings than the spec gives now (was the spec edited?): use another --out, or "
-            "remove that run directory to rerun it"
-        )
+        return "edited"
     return "done" if (trial.run_dir / "results.json").exists() else "partial"
 
 
@@ -103,6 +99,7 @@ def execute_trial(trial: Trial, progress: bool = False) -> Row:
             write_text(trial.run_dir / "error.txt", traceback.format_exc())
             message += f" (traceback: {trial.run_dir / 'error.txt'})"
         return {**_identity(trial), "error": message, "seconds": time.perf_counter() - start}
+    (trial.run_dir / "error.txt").unlink(missing_ok=True)  # an earlier failure's
     return trial_row(trial, results)
 
 
@@ -227,6 +224,41 @@ def _ray_trainable(config: dict[str, Any]) -> None:
     tune.report({"row": json.dumps(jsonio.strict_json(row))})
 
 
+def ray_env(resources: Resources) -> dict[str, str]:
+    """The environment every trial's worker gets: the data folder (absolute: Tune may start a
+    worker elsewhere), no GPU for a CPU trial (JAX would otherwise claim most of every GPU's
+    memory in each worker), no up-front GPU memory grab for a trial on a fraction of a GPU,
+    and the thread limits of a bound worker."""
+    from superb.envs.registry import cache_dir
+
+    env = {"SUPERB_DATA": str(cache_dir().resolve()), "RAY_CHDIR_TO_TRIAL_DIR": "0"}
+    for key in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE", "XLA_PYTHON_CLIENT_MEM_FRACTION"):
+        if key in os.environ:
+            env[key] = os.environ[key]
+    if resources.gpu == 0:
+        env.setdefault("JAX_PLATFORMS", "cpu")
+    elif resources.gpu < 1:
+        env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    if resources.pin_cores:
+        env.update(thread_env(resources.cpu))
+    return env
+
+
+def _concurrency(resources: Resources, available: dict[str, float], local: bool) -> int:
+    """Trials that fit at once; a local Ray that cannot fit one is refused (Tune would wait
+    for the resources forever, saying nothing)."""
+    fits = [available.get("CPU", 0.0) / resources.cpu]
+    if resources.gpu > 0:
+        fits.append(available.get("GPU", 0.0) / resources.gpu)
+    if local and min(fits) < 1:
+        raise SuperbError(
+            f"field 'resources': a trial asks for {resources.cpu:g} CPU and {resources.gpu:g} "
+            f"GPU, this machine has {available.get('CPU', 0):g} CPU and "
+            f"{available.get('GPU', 0):g} GPU"
+        )
+    return max(1, int(min(fits)))
+
+
 def run_ray(
     trials: list[Trial],
     on_done: OnDone,
@@ -234,15 +266,14 @@ def run_ray(
     out: Path,
     address: str | None,
 ) -> int:
-    """The trials as Ray Tune trials; the number that may run at once."""
+    """The trials as Ray Tune trials; the number that may run at once. Rows reach
+    ``on_done`` as trials finish; with a Ray Client address (``ray://``) Tune's callbacks run
+    on the cluster, so the rows are read from the run directories once Tune is done."""
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's quiet reporter with verbose=0
+    os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "0"  # relative dataset paths stay valid
     import ray
     from ray import tune
 
-    keep = ("SUPERB_DATA", "JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    if resources.pin_cores:
-        env.update(thread_env(resources.cpu))
     started = not ray.is_initialized()
     if started:
         ray.init(
@@ -250,49 +281,64 @@ def run_ray(
             include_dashboard=False,
             log_to_driver=False,
             configure_logging=False,
-            runtime_env={"env_vars": env},
+            runtime_env={"env_vars": ray_env(resources)},
         )
-    total_cpus = float(ray.cluster_resources().get("CPU", 1))
-    concurrent = max(1, int(total_cpus // resources.cpu))
+    reported: set[str] = set()
+
+    def report(row: Row) -> None:
+        reported.add(row["key"])
+        on_done(row)
+
     by_key = {t.key: t for t in trials}
 
     class Reporter(tune.Callback):
         def on_trial_result(
             self, iteration: int, trials: Any, trial: Any, result: Any, **_: Any
         ) -> None:
-            on_done(json.loads(result["row"]))
+            report(json.loads(result["row"]))
 
         def on_trial_error(self, iteration: int, trials: Any, trial: Any, **_: Any) -> None:
             key = Trial.from_json(trial.config["trial"]).key
-            on_done({**_identity(by_key[key]), "error": "its Ray worker failed", "seconds": 0.0})
+            report({**_identity(by_key[key]), "error": "its Ray worker failed", "seconds": 0.0})
 
-    trainable = tune.with_resources(_ray_trainable, {"cpu": resources.cpu, "gpu": resources.gpu})
-    space = {
-        "trial": tune.grid_search([t.to_json() for t in trials]),
-        "cpus": resources.cpu,
-        "pin_cores": resources.pin_cores,
-    }
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    tuner = tune.Tuner(
-        trainable,
-        param_space=space,
-        tune_config=tune.TuneConfig(
-            reuse_actors=True,  # a worker keeps its JAX (import, compiled functions)
-            trial_name_creator=lambda t: f"trial-{t.trial_id}",
-            trial_dirname_creator=lambda t: f"trial-{t.trial_id}",
-        ),
-        run_config=tune.RunConfig(
-            storage_path=str((out / "tune").resolve()),
-            name=f"tune-{stamp}",
-            verbose=0,
-            callbacks=[Reporter()],
-        ),
-    )
     try:
+        concurrent = _concurrency(resources, ray.cluster_resources(), local=address is None)
+        trainable = tune.with_resources(
+            _ray_trainable, {"cpu": resources.cpu, "gpu": resources.gpu}
+        )
+        space = {
+            "trial": tune.grid_search([t.to_json() for t in trials]),
+            "cpus": resources.cpu,
+            "pin_cores": resources.pin_cores,
+        }
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        tuner = tune.Tuner(
+            trainable,
+            param_space=space,
+            tune_config=tune.TuneConfig(
+                reuse_actors=True,  # a worker keeps its JAX (import, compiled functions)
+                trial_name_creator=lambda t: f"trial-{t.trial_id}",
+                trial_dirname_creator=lambda t: f"trial-{t.trial_id}",
+            ),
+            run_config=tune.RunConfig(
+                storage_path=str((out / "tune").resolve()),
+                name=f"tune-{stamp}",
+                verbose=0,
+                callbacks=[Reporter()],
+            ),
+        )
         tuner.fit()
     finally:
         if started:
             ray.shutdown()
+    for trial in trials:  # rows the callbacks did not bring here (Ray Client)
+        if trial.key not in reported:
+            done = (trial.run_dir / "results.json").exists()
+            on_done(
+                execute_trial(trial)
+                if done
+                else {**_identity(trial), "error": "did not finish", "seconds": 0.0}
+            )
     return concurrent
 
 
@@ -303,26 +349,45 @@ def run_sweep(
     *,
     engine: str = "auto",
     address: str | None = None,
+    settings: list[str] | None = None,
     max_trials: int | None = None,
     progress: bool = True,
     echo: Callable[[str], None] = print,
 ) -> dict[str, Row]:
-    """Run every unfinished trial of ``spec`` (the first ``max_trials`` of them, in spec
-    order, when given) into ``out``; every finished trial's row by key."""
+    """Run every unfinished trial of ``spec`` (of the named ``settings`` only, and the first
+    ``max_trials`` of them in spec order, when given) into ``out``; the row of every
+    finished trial of the whole spec, by key."""
+    from superb.pipeline.report import load_results
+
     if engine not in ENGINES:
         raise SuperbError(f"--engine must be one of {', '.join(ENGINES)}, got '{engine}'")
+    if engine == "serial" and address:
+        raise SuperbError("--address joins a Ray cluster: it does not go with --engine serial")
     has_ray = ray_available()
     if (engine == "ray" or address) and not has_ray:
         raise SuperbError("Ray is not installed: pip install 'superb[ray]' (or --engine serial)")
-    statuses = {t.key: trial_status(t) for t in spec.trials}  # refuses edited settings first
-    pending = [t for t in spec.trials if statuses[t.key] != "done"][:max_trials]
-    counts = {s: sum(v == s for v in statuses.values()) for s in ("done", "partial", "new")}
+    chosen = spec.only(settings) if settings is not None else spec
+    statuses = {t.key: trial_status(t) for t in spec.trials}
+    if edited := [t for t in spec.trials if statuses[t.key] == "edited"]:
+        raise SuperbError(
+            f"{edited[0].run_dir / 'config.json'}: field 'digest': {len(edited)} trial(s), "
+            f"{edited[0].key} first, were started with other settings than the spec gives "
+            "now (was the spec edited?): use another --out, or remove those run directories"
+        )
+    pending = [t for t in chosen.trials if statuses[t.key] != "done"][:max_trials]
+    counts = {
+        s: sum(statuses[t.key] == s for t in chosen.trials) for s in ("done", "partial", "new")
+    }
     echo(
-        f"{len(spec.trials)} trials: {counts['done']} finished, {counts['partial']} to resume, "
+        f"{len(chosen.trials)} trials: {counts['done']} finished, {counts['partial']} to resume, "
         f"{counts['new']} new"
         + (f"; running {len(pending)} (--max-trials)" if max_trials is not None else "")
     )
-    rows = {t.key: execute_trial(t) for t in spec.trials if statuses[t.key] == "done"}
+    rows = {
+        t.key: trial_row(t, load_results(t.run_dir))
+        for t in spec.trials
+        if statuses[t.key] == "done"
+    }
     use_ray = bool(pending) and engine != "serial" and has_ray
     if pending and engine == "auto" and not has_ray:
         echo(
@@ -356,7 +421,7 @@ def run_sweep(
                 "engine": "ray" if use_ray else "serial",
                 "address": address,
                 "concurrent_trials": concurrent,
-                "trials_run": len(pending),
+                "trials_run": finished,
                 "wall_seconds": time.perf_counter() - start,
             },
         )
@@ -385,7 +450,7 @@ def _write_rows(out: Path, spec: SweepSpec, rows: dict[str, Row]) -> None:
 
 def _record_invocation(out: Path, spec: SweepSpec, invocation: dict[str, Any]) -> None:
     path = out / "sweep.json"
-    record = json.loads(path.read_text()) if path.exists() else {"invocations": []}
+    record = read_json(path, "a sweep folder's record") if path.exists() else {"invocations": []}
     record["spec"] = str(spec.path.resolve())
     record["trials"] = len(spec.trials)
     record["invocations"].append(invocation)
@@ -416,20 +481,29 @@ def write_summary(spec: SweepSpec, out: Path, rows: dict[str, Row], reps: int = 
             pool_runs([load_results(t.run_dir) for t in trials if t.options.dataset == d], d)
             for d in datasets
         ]
-        stats = aggregate_metrics(pooled, reps=reps)
+        # rliable needs as many runs on every dataset: those with the most finished runs
+        most = max(len(p["seeds"]) for p in pooled)
+        complete = [p for p in pooled if len(p["seeds"]) == most]
+        stats = aggregate_metrics(complete, reps=reps)
         parts += [
             f"## Setting `{setting}`",
             "Each row pools the dataset's trials: one run per (dataset seed, training seed).",
             results_table(pooled),
             aggregate_table(stats),
         ]
+        if short := [f"{p['dataset']} ({len(p['seeds'])})" for p in pooled if p not in complete]:
+            parts.append(
+                f"The aggregate leaves out the datasets with fewer than {most} finished runs: "
+                + ", ".join(short)
+                + "."
+            )
         for plot in (plot_aggregate, plot_profiles):
             name = plot.__name__.removeprefix("plot_")
             if path := plot(stats, out / "plots" / f"{setting}-{name}.png"):
                 parts.append(f"![{setting} {name}]({path.relative_to(out)})")
     parts += ["## Trials", _trials_table(spec, rows)]
     if (record := out / "sweep.json").exists():
-        parts += ["## Invocations", _invocations_table(json.loads(record.read_text()))]
+        parts += ["## Invocations", _invocations_table(read_json(record, "a sweep record"))]
     text = "\n\n".join(parts) + "\n"
     write_text(out / "summary.md", text)
     return text

@@ -145,8 +145,17 @@ def spec_from_fields(fields: dict[str, Any], path: Path, out: Path) -> SweepSpec
     settings = fields.get("settings", {"default": {}})
     if not isinstance(settings, dict) or not settings:
         raise SuperbError(f"{where}: field 'settings': must be a table of named settings")
+    if "set" in fields:
+        try:
+            _strings(fields["set"], "set")
+        except _FieldError as error:
+            raise SuperbError(f"{where}: field 'set': {error.problem}") from None
     trials: list[Trial] = []
     for name, overrides in settings.items():
+        if not isinstance(name, str):
+            raise SuperbError(
+                f"{where}: field 'settings': setting names must be text, got {name!r}"
+            )
         if not isinstance(overrides, dict):
             raise SuperbError(f"{where}: field 'settings.{name}': must be a table of run options")
         if not name or any(c in name for c in "/\\") or name.startswith("."):
@@ -245,6 +254,8 @@ def _setting_trials(name: str, fields: dict[str, Any], where: str, out: Path) ->
     )
     data_seeds = _seed_list(fields.get("data_seeds", [0]), "data_seeds")
     seeds = _seed_list(fields.get("seeds", [0]), "seeds")
+    for dataset in datasets:
+        _check_generation_options(dataset, fields)
     trials = []
     for dataset in datasets:
         for data_seed in data_seeds:
@@ -270,7 +281,29 @@ def _datasets(value: Any) -> list[str]:
         value = [value]
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
         raise _FieldError("datasets", "must be a non-empty list of dataset names or paths")
+    if bad := [v for v in value if _folder(v) in ("", ".", "..")]:
+        raise _FieldError("datasets", f"'{bad[0]}' names no dataset")
+    if len(set(value)) < len(value):
+        twice = next(v for v in value if value.count(v) > 1)
+        raise _FieldError("datasets", f"'{twice}' is listed twice")
     return value
+
+
+def _check_generation_options(dataset: str, fields: dict[str, Any]) -> None:
+    """Dataset seeds and sizes choose a generated dataset; a file or a D4RL dataset has one
+    version only, so a spec that varies them there is refused (the run would be)."""
+    from superb.envs.registry import resolve
+
+    try:
+        generated = resolve(dataset).origin == "generated"
+    except SuperbError:
+        generated = False  # a path or a Minari id
+    if generated:
+        return
+    if fields.get("data_seeds", [0]) not in ([0], 1, "1", "0:1"):
+        raise _FieldError("data_seeds", f"'{dataset}' is not generated here: it has no seeds")
+    if fields.get("data_size") is not None:
+        raise _FieldError("data_size", f"'{dataset}' is not generated here: it has one size")
 
 
 def _comma_list(value: Any, key: str) -> str:
