@@ -427,3 +427,26 @@ def test_summary_pools_each_datasets_trials_and_aggregates_the_complete_ones(
     assert "| BC     | 40.0 [20.0, 60.0] |" in text  # the mean of a-maze's two runs
     assert "leaves out the datasets with fewer than 2 finished runs: b-maze (1)." in text
     assert "| default/b-maze/data0-seed1 | not run |" in text
+
+
+def test_ray_resources_fit_the_machine_and_cpu_trials_keep_off_the_gpu(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from superb.pipeline.sweep import _concurrency, ray_env
+    from superb.pipeline.sweep_spec import Resources
+
+    assert _concurrency(Resources(cpu=1), {"CPU": 16.0, "GPU": 1.0}, local=True) == 16
+    assert _concurrency(Resources(cpu=2, gpu=0.5), {"CPU": 16.0, "GPU": 1.0}, local=True) == 2
+    with pytest.raises(SuperbError, match="asks for 4 CPU and 0 GPU, this machine has 2 CPU"):
+        _concurrency(Resources(cpu=4), {"CPU": 2.0}, local=True)
+    with pytest.raises(SuperbError, match="asks for 1 CPU and 1 GPU"):
+        _concurrency(Resources(cpu=1, gpu=1), {"CPU": 2.0}, local=True)
+    assert _concurrency(Resources(cpu=4), {"CPU": 2.0}, local=False) == 1  # a cluster may grow
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SUPERB_DATA", "data")
+    monkeypatch.delenv("JAX_PLATFORMS", raising=False)
+    env = ray_env(Resources())
+    assert env["SUPERB_DATA"] == str(tmp_path / "data") and env["JAX_PLATFORMS"] == "cpu"
+    assert "JAX_PLATFORMS" not in ray_env(Resources(gpu=1))
+    assert ray_env(Resources(gpu=0.5))["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"
+    assert ray_env(Resources(cpu=2, pin_cores=True))["OMP_NUM_THREADS"] == "2"
