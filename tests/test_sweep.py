@@ -273,16 +273,21 @@ def test_killed_ray_sweep_resumes_with_the_same_command(
 
 
 # ---------------------------------------------------------------------------- without Ray
-def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
-    env_data: Path,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+ONE_DATASET = TINY_SPEC.replace(json.dumps(DATASETS), json.dumps(DATASETS[:1]))
+
+
+@pytest.fixture
+def no_ray(monkeypatch: pytest.MonkeyPatch) -> None:
+    """superb sweep as it runs where Ray is not installed."""
     import superb.pipeline.sweep as sweep
 
     monkeypatch.setattr(sweep, "ray_available", lambda: False)
-    one = TINY_SPEC.replace(json.dumps(DATASETS), json.dumps(DATASETS[:1]))
+
+
+def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
+    env_data: Path, no_ray: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    one = ONE_DATASET
     spec = write_spec(tmp_path, one)
     out = tmp_path / "out"
     args = ["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"]
@@ -319,19 +324,12 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
 
 
 def test_a_failed_trial_is_reported_and_does_not_stop_the_others(
-    env_data: Path,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
+    env_data: Path, no_ray: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import superb.pipeline.sweep as sweep
     from superb.pipeline.cli import main
 
-    monkeypatch.setattr(sweep, "ray_available", lambda: False)
     # a bounded return-model head needs clipped labels: refused when the run starts
-    text = TINY_SPEC.replace(json.dumps(DATASETS), json.dumps(DATASETS[:1])).replace(
-        "seeds = [0, 1]", "seeds = [0]"
-    )
+    text = ONE_DATASET.replace("seeds = [0, 1]", "seeds = [0]")
     text += (
         '[settings.bad]\nset = ["qrn.head=bounded", "labels.clip_targets=false"]\n[settings.good]\n'
     )
