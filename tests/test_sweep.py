@@ -435,8 +435,8 @@ def test_ray_resources_fit_the_machine_and_cpu_trials_keep_off_the_gpu(
 
     assert _concurrency(Resources(cpu=1), {"CPU": 16.0, "GPU": 1.0}, local=True) == 16
     assert _concurrency(Resources(cpu=2, gpu=0.5), {"CPU": 16.0, "GPU": 1.0}, local=True) == 2
-    with pytest.raises(SuperbError, match="asks for 4 CPU and 0 GPU, this machine has 2 CPU"):
-        _concurrency(Resources(cpu=4), {"CPU": 2.0}, local=True)
+    with pytest.raises(SuperbError, match=r"s\.toml: field 'resources': a trial asks for 4 CPU"):
+        _concurrency(Resources(cpu=4), {"CPU": 2.0}, local=True, where="s.toml")
     with pytest.raises(SuperbError, match="asks for 1 CPU and 1 GPU"):
         _concurrency(Resources(cpu=1, gpu=1), {"CPU": 2.0}, local=True)
     assert _concurrency(Resources(cpu=4), {"CPU": 2.0}, local=False) == 1  # a cluster may grow

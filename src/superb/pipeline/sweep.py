@@ -244,7 +244,9 @@ def ray_env(resources: Resources) -> dict[str, str]:
     return env
 
 
-def _concurrency(resources: Resources, available: dict[str, float], local: bool) -> int:
+def _concurrency(
+    resources: Resources, available: dict[str, float], local: bool, where: str = "the spec"
+) -> int:
     """Trials that fit at once; a local Ray that cannot fit one is refused (Tune would wait
     for the resources forever, saying nothing)."""
     fits = [available.get("CPU", 0.0) / resources.cpu]
@@ -252,8 +254,8 @@ def _concurrency(resources: Resources, available: dict[str, float], local: bool)
         fits.append(available.get("GPU", 0.0) / resources.gpu)
     if local and min(fits) < 1:
         raise SuperbError(
-            f"field 'resources': a trial asks for {resources.cpu:g} CPU and {resources.gpu:g} "
-            f"GPU, this machine has {available.get('CPU', 0):g} CPU and "
+            f"{where}: field 'resources': a trial asks for {resources.cpu:g} CPU and "
+            f"{resources.gpu:g} GPU, this machine has {available.get('CPU', 0):g} CPU and "
             f"{available.get('GPU', 0):g} GPU"
         )
     return max(1, int(min(fits)))
@@ -265,6 +267,7 @@ def run_ray(
     resources: Resources,
     out: Path,
     address: str | None,
+    where: str = "the spec",
 ) -> int:
     """The trials as Ray Tune trials; the number that may run at once. Rows reach
     ``on_done`` as trials finish; with a Ray Client address (``ray://``) Tune's callbacks run
@@ -302,7 +305,8 @@ def run_ray(
             report({**_identity(by_key[key]), "error": "its Ray worker failed", "seconds": 0.0})
 
     try:
-        concurrent = _concurrency(resources, ray.cluster_resources(), local=address is None)
+        available = ray.cluster_resources()
+        concurrent = _concurrency(resources, available, local=address is None, where=where)
         trainable = tune.with_resources(
             _ray_trainable, {"cpu": resources.cpu, "gpu": resources.gpu}
         )
@@ -409,7 +413,7 @@ def run_sweep(
 
     concurrent = 1
     if use_ray:
-        concurrent = run_ray(pending, on_done, spec.resources, out, address)
+        concurrent = run_ray(pending, on_done, spec.resources, out, address, str(spec.path))
     elif pending:
         run_serial(pending, on_done, progress)
     if pending:
