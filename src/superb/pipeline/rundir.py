@@ -14,13 +14,24 @@ from superb.errors import SuperbError
 from superb.pipeline.config import SuperbConfig, config_from_dict, config_to_dict
 from superb.pipeline.plan import RunPlan
 
-__all__ = ["config_digest", "load_run_config", "new_run_dir", "save_run_config"]
+__all__ = [
+    "config_digest",
+    "dataset_folder_name",
+    "load_run_config",
+    "new_run_dir",
+    "save_run_config",
+]
+
+
+def dataset_folder_name(dataset: str) -> str:
+    """A dataset name or path as a folder name: its last part, odd characters as ``_``."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in Path(dataset).name)
 
 
 def new_run_dir(root: Path, dataset: str) -> Path:
     """A fresh ``root/<timestamp>-<dataset>`` folder (suffixed when the name is taken)."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in Path(dataset).name)
+    safe = dataset_folder_name(dataset)
     path = root / f"{stamp}-{safe}"
     suffix = 1
     while path.exists():

@@ -45,6 +45,7 @@ from superb.pipeline.job import (
     make_job,
     parse_seeds,
 )
+from superb.pipeline.rundir import dataset_folder_name
 
 __all__ = ["Resources", "SweepSpec", "Trial", "load_spec", "spec_from_fields"]
 
@@ -267,13 +268,15 @@ def _setting_trials(name: str, fields: dict[str, Any], where: str, out: Path) ->
                     raise SuperbError(
                         f"{where}: setting '{name}', dataset '{dataset}': {error}"
                     ) from None
-                run_dir = out / "runs" / name / _folder(dataset) / f"data{data_seed}-seed{seed}"
+                run_dir = (
+                    out
+                    / "runs"
+                    / name
+                    / dataset_folder_name(dataset)
+                    / f"data{data_seed}-seed{seed}"
+                )
                 trials.append(Trial(name, options, run_dir.resolve()))
     return trials
-
-
-def _folder(dataset: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in Path(dataset).name)
 
 
 def _datasets(value: Any) -> list[str]:
@@ -281,7 +284,7 @@ def _datasets(value: Any) -> list[str]:
         value = [value]
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
         raise _FieldError("datasets", "must be a non-empty list of dataset names or paths")
-    if bad := [v for v in value if _folder(v) in ("", ".", "..")]:
+    if bad := [v for v in value if dataset_folder_name(v) in ("", ".", "..")]:
         raise _FieldError("datasets", f"'{bad[0]}' names no dataset")
     if len(set(value)) < len(value):
         twice = next(v for v in value if value.count(v) > 1)
