@@ -242,3 +242,29 @@ def test_config_digest_survives_the_json_round_trip(tmp_path: Path) -> None:
     save_run_config(tmp_path, RunPlan(dataset="pointmaze-medium-stitch-singletask"), config)
     plan, loaded = load_run_config(tmp_path)
     assert loaded.targets.delta == 0.0 and plan.dataset == "pointmaze-medium-stitch-singletask"
+
+
+def test_a_run_written_by_an_older_version_still_loads(tmp_path: Path) -> None:
+    """``config.json`` of a real run made before the dt, cql and policy.normalize_inputs
+    fields existed: it loads (the new fields take their defaults), and an edit is still
+    refused."""
+    import json
+    import shutil
+
+    from superb.errors import SuperbError
+    from superb.pipeline.config import get_preset
+    from superb.pipeline.rundir import load_run_config
+
+    old = Path(__file__).parent / "data" / "run-config-older-version.json"
+    assert "dt" not in json.loads(old.read_text())["config"]  # the fixture is what it says
+    shutil.copy(old, tmp_path / "config.json")
+    plan, config = load_run_config(tmp_path)
+    assert plan.dataset == "antmaze-medium-diverse" and plan.methods == ("rvs", "superb")
+    assert config.augment.top_k == 5 and config.policy.normalize_inputs
+    assert config.dt == get_preset("quick").dt
+
+    edited = json.loads(old.read_text())
+    edited["config"]["augment"]["top_k"] = 4
+    (tmp_path / "config.json").write_text(json.dumps(edited))
+    with pytest.raises(SuperbError, match="field 'digest'"):
+        load_run_config(tmp_path)

@@ -45,17 +45,21 @@ def _payload(plan: RunPlan, config: SuperbConfig) -> dict[str, object]:
     return {"plan": asdict(plan), "config": config_to_dict(config)}
 
 
+def _digest(payload: dict[str, object]) -> str:
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode("utf-8")).hexdigest()
+
+
 def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
     """SHA-256 of the resolved plan and config as ``config.json`` holds them (canonical JSON
     of the config read back, so that e.g. an int in a float field digests as its float)."""
-    config = config_from_dict(config_to_dict(config))
-    text = json.dumps(_payload(plan, config), sort_keys=True)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return _digest(_payload(plan, config_from_dict(config_to_dict(config))))
 
 
 def save_run_config(run_dir: Path, plan: RunPlan, config: SuperbConfig) -> None:
-    """Write ``config.json``: the plan, the config and their digest (what --resume checks)."""
-    payload = {**_payload(plan, config), "digest": config_digest(plan, config)}
+    """Write ``config.json``: the plan, the config and their digest (what --resume checks).
+    The config is written as it reads back, so the digest covers exactly the file's text."""
+    payload = _payload(plan, config_from_dict(config_to_dict(config)))
+    payload["digest"] = _digest(payload)
     write_text(run_dir / "config.json", json.dumps(payload, indent=1, sort_keys=True))
 
 
@@ -64,6 +68,9 @@ def load_run_config(run_dir: Path) -> tuple[RunPlan, SuperbConfig]:
 
     Refuses a ``config.json`` edited after the run began (its digest no longer matches):
     finished stages were computed with the old settings, and resuming would mix the two.
+    The digest covers the file's own fields, so a run written by an older version, whose
+    config lacks fields added since, still loads: a new field's default is the behaviour the
+    older version had (the rule for adding config fields).
     """
     path = run_dir / "config.json"
     if not run_dir.is_dir():
@@ -81,7 +88,8 @@ def load_run_config(run_dir: Path) -> tuple[RunPlan, SuperbConfig]:
     except (KeyError, TypeError, ValueError) as error:
         raise SuperbError(f"{path}: not a valid run config ({error})") from None
     stored = payload.get("digest")
-    if stored != config_digest(plan, config):
+    as_written = _digest({"plan": payload["plan"], "config": payload["config"]})
+    if stored not in (as_written, config_digest(plan, config)):
         raise SuperbError(
             f"{path}: field 'digest': the config was changed after the run started (or has no "
             "digest); finished stages used the old settings: start a new run instead"
