@@ -48,7 +48,7 @@ def _recorder(policy: Any, paths: list[np.ndarray], goals: list[np.ndarray | Non
 
 
 def _column_policy(
-    run_dir: Path, seed: int, column: Column, config: Any, setup: Any, mean: bool
+    run_dir: Path, seed: int, column: Column, config: Any, setup: Any, mean: bool, delta: Any
 ) -> Any:
     """(action function as the run sampled it, or its mean action, target rule) for one
     column."""
@@ -77,7 +77,7 @@ def _column_policy(
     rule = TargetRule(
         "dynamic",
         model=load_qrn(folder / f"qrn-{iteration}.msgpack"),
-        delta=cfg.delta,
+        delta=cfg.delta if delta is None else delta,
         aggregate=cfg.aggregate,
         top_k=cfg.top_k,
         **bounds,
@@ -86,8 +86,14 @@ def _column_policy(
 
 
 def rollouts(
-    run_dir: Path, columns: list[str], seed: int, mean: bool = False
+    run_dir: Path,
+    columns: list[str],
+    seed: int,
+    mean: bool = False,
+    delta: float | None = None,
 ) -> dict[str, dict[str, Any]]:
+    """Every column's evaluation episodes, replayed as the run ran them (or with mean actions,
+    or another target delta)."""
     plan, config = load_run_config(run_dir)
     if config.targets.rule != "dynamic":
         raise SystemExit(f"{run_dir}: only runs with dynamic targets")
@@ -96,7 +102,7 @@ def rollouts(
     traces: dict[str, dict[str, Any]] = {"_data": {"xy": inputs.data.observations[:, :2]}}
     for key in columns:
         column = Column.parse(key)
-        policy, rule = _column_policy(run_dir, seed, column, config, inputs.setup, mean)
+        policy, rule = _column_policy(run_dir, seed, column, config, inputs.setup, mean, delta)
         paths: list[np.ndarray] = []
         goals: list[np.ndarray | None] = []
         results = evaluate_policy(
@@ -198,10 +204,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="folder (default: RUN_DIR)")
     parser.add_argument("--mean", action="store_true", help="mean actions, not sampled")
+    parser.add_argument("--delta", type=float, default=None, help="target delta (run's)")
     args = parser.parse_args()
     out = args.out or args.run_dir
     out.mkdir(parents=True, exist_ok=True)
-    traces = rollouts(args.run_dir, args.columns.split(","), args.seed, args.mean)
+    traces = rollouts(args.run_dir, args.columns.split(","), args.seed, args.mean, args.delta)
     text = table(traces)
     (out / "rollouts.md").write_text(text + "\n")
     arrays = {

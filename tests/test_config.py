@@ -150,3 +150,18 @@ def test_quick_gym_is_paper_gym_semantics_at_quick_sizes() -> None:
     assert default_size("hopper-medium", "quick-gym") == 200_000
     assert default_size("hopper-medium-replay", "quick-gym") is None  # the whole buffer
     assert default_size("hopper-medium", "quick") is None
+
+
+def test_quick_antmaze_is_quick_with_the_papers_proposals_and_a_wider_policy() -> None:
+    quick, paper, ours = (
+        get_preset("quick"),
+        get_preset("paper-antmaze"),
+        get_preset("quick-antmaze"),
+    )
+    assert ours.augment.top_k == paper.augment.top_k == 5
+    assert ours.policy.hidden == (512, 512) and ours.policy.epochs == quick.policy.epochs
+    same = ("labels", "qrn", "targets", "iql", "evaluation")
+    assert all(getattr(ours, name) == getattr(quick, name) for name in same)
+    from superb.pipeline.job import default_size
+
+    assert default_size("antmaze-medium-diverse", "quick-antmaze") is None  # the registry's 1M

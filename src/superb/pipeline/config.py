@@ -26,6 +26,11 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     at ``quick``'s network sizes, policies trained 200 epochs, mean actions and IQL's
     locomotion settings at 200k updates: for Gym datasets on a CPU (generated medium and
     expert sets at 200k transitions).
+``quick-antmaze``
+    ``quick`` for AntMaze on a CPU (issue 14): proposals from the top 5 quantiles (the
+    paper's) and a 2 x 512 policy, chosen on ``antmaze-medium-stitch-singletask`` and one
+    column of ``antmaze-medium-diverse`` (experiments/README.md); the datasets' own r - 1
+    rewards and gamma 0.997.
 
 Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
 """
@@ -287,10 +292,27 @@ def _quick_gym() -> SuperbConfig:
     )
 
 
+def _quick_antmaze() -> SuperbConfig:
+    """``quick`` with two changes measured on the ant (experiments/README.md, data seed 0,
+    training seed 0): proposals from the top 5 of 20 quantiles (the paper's; top 2 pushes 12 %
+    of the stitch labels above the maze's true values after 2 iterations and 33 % after 3,
+    top 5 4 % after 3, and gives the first successes) and a 2 x 512 policy (SB(3) on
+    antmaze-medium-diverse ends 4.6 from the goal against 9.6 at 2 x 256: the narrower
+    policy walks the right corridors at a quarter of the ant's speed). 30 policy epochs
+    instead of 10 changed nothing on the stitch task."""
+    quick = _quick()
+    return replace(
+        quick,
+        augment=replace(quick.augment, top_k=5),
+        policy=replace(quick.policy, hidden=(512, 512)),
+    )
+
+
 PRESETS: dict[str, typing.Callable[[], SuperbConfig]] = {
     "paper-antmaze": _paper_antmaze,
     "paper-gym": _paper_gym,
     "quick": _quick,
+    "quick-antmaze": _quick_antmaze,
     "quick-gym": _quick_gym,
 }
 
