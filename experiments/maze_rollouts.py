@@ -1,7 +1,9 @@
-"""Where do the policies of a finished maze run go? Rollout traces over the dataset's xy.
+"""Where do the policies of a finished maze run (point or ant) go? Rollout traces over the
+dataset's xy.
 
 Re-runs the evaluation of some columns of a finished ``superb run`` directory exactly as the
-run did (same env seeds, same action noise, same target rule), records every episode's xy
+run did (same env seeds, same action noise, same target rule: the replayed scores equal the
+run's), records every episode's xy
 path and the target return the policy was asked for at each step, and writes:
 
 * ``rollouts.png``: one panel per column, the paths over the dataset's xy (grey), start and
@@ -13,7 +15,7 @@ path and the target return the policy was asked for at each step, and writes:
 
 Usage (from the repository root, after a run)::
 
-    python experiments/antmaze_rollouts.py RUN_DIR --columns rvs,sb2,sb3,iql [--seed 0]
+    python experiments/maze_rollouts.py RUN_DIR --columns rvs,sb2,sb3,iql [--seed 0]
 
 It reads only files the run wrote; it needs the run's dataset (cached or on disk).
 """
@@ -35,13 +37,13 @@ from superb.pipeline.run import prepare_inputs
 from superb.pipeline.rundir import load_run_config
 
 
-def _recorder(policy: Any, paths: list[np.ndarray], goals: list[np.ndarray | None]) -> Any:
+def _recorder(policy: Any, paths: list[np.ndarray], asked: list[np.ndarray | None]) -> Any:
     """``policy`` that also keeps every step's xy (the first two observation entries) and
-    target."""
+    the target return it was asked for."""
 
     def act(observations: np.ndarray, targets: np.ndarray | None) -> np.ndarray:
         paths.append(np.array(observations[:, :2]))
-        goals.append(None if targets is None else np.array(targets))
+        asked.append(None if targets is None else np.array(targets))
         return policy(observations, targets)
 
     return act
@@ -104,9 +106,9 @@ def rollouts(
         column = Column.parse(key)
         policy, rule = _column_policy(run_dir, seed, column, config, inputs.setup, mean, delta)
         paths: list[np.ndarray] = []
-        goals: list[np.ndarray | None] = []
+        asked: list[np.ndarray | None] = []
         results = evaluate_policy(
-            _recorder(policy, paths, goals),
+            _recorder(policy, paths, asked),
             rule,
             lambda env_seed: make_env(spec, seed=env_seed),
             plan.eval_episodes,
@@ -115,7 +117,7 @@ def rollouts(
         )
         traces[key] = {
             "paths": np.stack(paths, axis=1),  # (episodes, steps, 2)
-            "targets": None if goals[0] is None else np.stack(goals, axis=1),
+            "targets": None if asked[0] is None else np.stack(asked, axis=1),
             "lengths": results.lengths,
             "success": results.successes,
             "final_distance": results.final_distances,
