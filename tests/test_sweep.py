@@ -152,7 +152,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.parametrize(
     ("name", "trials"),
-    [("heldout", 9 * 3 * 3), ("iterations", 10 * 3 + 10 * 1), ("screen", None), ("study", None)],
+    [
+        ("antmaze", 2 * 2 + 1 + 2),
+        ("heldout", 9 * 3 * 3),
+        ("iterations", 10 * 3 + 10 * 1),
+        ("screen", None),
+        ("study", None),
+    ],
 )
 def test_the_projects_own_study_specs_expand(tmp_path: Path, name: str, trials: int | None) -> None:
     from superb.pipeline.sweep_spec import load_spec
