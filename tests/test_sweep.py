@@ -453,3 +453,31 @@ def test_ray_resources_fit_the_machine_and_cpu_trials_keep_off_the_gpu(
     assert "JAX_PLATFORMS" not in ray_env(Resources(gpu=1))
     assert ray_env(Resources(gpu=0.5))["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"
     assert ray_env(Resources(cpu=2, pin_cores=True))["OMP_NUM_THREADS"] == "2"
+
+
+def test_a_trial_started_by_an_older_version_resumes_and_a_changed_spec_does_not(
+    tmp_path: Path,
+) -> None:
+    """The trial's run directory holds a real ``config.json`` written before the dt, cql and
+    policy.normalize_inputs fields existed (quick with top-5 proposals): the same settings
+    today are that trial, partly run; other settings are an edit."""
+    import shutil
+
+    from superb.pipeline.sweep import trial_status
+
+    fields = {
+        "datasets": ["antmaze-medium-diverse"],
+        "methods": "rvs,superb",
+        "iterations": "1,2,3",
+        "data_seeds": [0],
+        "seeds": [0],
+        "episodes": 20,
+        "set": ["augment.top_k=5"],
+    }
+    old = Path(__file__).parent / "data" / "run-config-older-version.json"
+    for top_k, status in ((5, "partial"), (4, "edited")):
+        fields["set"] = [f"augment.top_k={top_k}"]
+        (trial,) = spec_from_fields(fields, tmp_path / "s.toml", tmp_path / f"out{top_k}").trials
+        trial.run_dir.mkdir(parents=True)
+        shutil.copy(old, trial.run_dir / "config.json")
+        assert trial_status(trial) == status

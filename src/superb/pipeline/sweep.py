@@ -71,17 +71,17 @@ def ray_available() -> bool:
 
 def trial_status(trial: Trial) -> str:
     """``done`` (results.json), ``partial`` (started: resumes), ``new``, or ``edited``: its
-    run directory was started with other settings than the spec gives the trial now."""
+    run directory was started with other settings than the spec gives the trial now. The
+    stored settings are read as ``--resume`` reads them (a hand-edited ``config.json`` is an
+    error naming it), so a run started by an older version, whose config lacks the fields
+    added since, compares with those fields at their defaults."""
     from superb.pipeline.job import make_job
-    from superb.pipeline.rundir import config_digest
+    from superb.pipeline.rundir import config_digest, load_run_config
 
-    config_path = trial.run_dir / "config.json"
-    if not config_path.exists():
+    if not (trial.run_dir / "config.json").exists():
         return "new"
-    stored = read_json(config_path, "not a run directory")
-    if not isinstance(stored, dict) or stored.get("digest") != config_digest(
-        *make_job(trial.options)
-    ):
+    stored = load_run_config(trial.run_dir)
+    if config_digest(*stored) != config_digest(*make_job(trial.options)):
         return "edited"
     return "done" if (trial.run_dir / "results.json").exists() else "partial"
 
