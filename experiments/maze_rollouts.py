@@ -23,18 +23,19 @@ It reads only files the run wrote; it needs the run's dataset (cached or on disk
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from superb.common.seeding import stage_seed
-from superb.core.targets import TargetRule
 from superb.envs.evaluate import NO_TARGETS, evaluate_policy
 from superb.envs.make import make_env
 from superb.pipeline.columns import Column
 from superb.pipeline.run import prepare_inputs
 from superb.pipeline.rundir import load_run_config
+from superb.pipeline.stages import target_rule
 
 
 def _recorder(policy: Any, paths: list[np.ndarray], asked: list[np.ndarray | None]) -> Any:
@@ -74,16 +75,8 @@ def _column_policy(
     if not column.conditioned:
         return act, NO_TARGETS
     iteration = column.n if column.kind == "sb" else 0
-    cfg = config.targets
-    bounds = {"low": setup.floor, "high": setup.ceiling} if cfg.clip else {}
-    rule = TargetRule(
-        "dynamic",
-        model=load_qrn(folder / f"qrn-{iteration}.msgpack"),
-        delta=cfg.delta if delta is None else delta,
-        aggregate=cfg.aggregate,
-        top_k=cfg.top_k,
-        **bounds,
-    )
+    targets = config.targets if delta is None else replace(config.targets, delta=delta)
+    rule = target_rule(targets, setup, load_qrn(folder / f"qrn-{iteration}.msgpack"))
     return act, rule
 
 

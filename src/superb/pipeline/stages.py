@@ -25,7 +25,7 @@ from superb.core.augment import LabelSetup, SuperbResult, label_setup, run_super
 from superb.core.targets import TargetRule
 from superb.errors import DataError
 from superb.pipeline.columns import Column
-from superb.pipeline.config import SuperbConfig
+from superb.pipeline.config import SuperbConfig, TargetConfig
 from superb.pipeline.metrics import MetricsLog
 from superb.pipeline.plan import RunPlan
 
@@ -36,6 +36,7 @@ __all__ = [
     "policy_stage",
     "resolve_labels",
     "superb_stage",
+    "target_rule",
     "trajectory_scores",
     "value_stage",
 ]
@@ -267,10 +268,16 @@ def _evaluator(ctx: Context, seed: int) -> Callable[..., dict[str, float]] | Non
     return run
 
 
-def _target_rule(
-    ctx: Context, setup: LabelSetup, model: Any, labels: np.ndarray, static: bool
+def target_rule(
+    cfg: TargetConfig,
+    setup: LabelSetup,
+    model: Any,
+    labels: np.ndarray | None = None,
+    static: bool = False,
 ) -> TargetRule:
-    cfg = ctx.config.targets
+    """The evaluation's target rule for a column conditioned on ``labels``, which the return
+    model ``model`` was fitted to: dynamic (from ``model``) or, when ``static`` or configured
+    so, the labels' largest value (needs ``labels``) decremented by each reward."""
     bounds = {"low": setup.floor, "high": setup.ceiling} if cfg.clip else {}
     if cfg.rule == "dynamic" and not static:
         return TargetRule(
@@ -281,7 +288,12 @@ def _target_rule(
             top_k=cfg.top_k,
             **bounds,
         )
-    value = cfg.static_value if cfg.static_value is not None else float(np.max(labels))
+    if cfg.static_value is not None:
+        value = cfg.static_value
+    elif labels is not None:
+        value = float(np.max(labels))
+    else:
+        raise ValueError("a static target rule needs the labels or targets.static_value")
     return TargetRule(
         "static",
         value=value + cfg.delta,
@@ -364,8 +376,8 @@ def policy_stage(
         assert superb is not None
         keep = column.variant == "keep-original" or ctx.config.augment.keep_original
         steps, labels = policy_training_labels(superb, column.label_iteration, keep)
-        targets = _target_rule(
-            ctx,
+        targets = target_rule(
+            ctx.config.targets,
             superb.setup,
             superb.models[column.label_iteration],
             superb.labels[column.label_iteration],
@@ -443,7 +455,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     )
     evaluations: list[dict[str, Any]] = []
     if (evaluate := _evaluator(ctx, seed)) is not None:
-        targets = _target_rule(ctx, superb.setup, superb.models[n], superb.labels[n], False)
+        targets = target_rule(ctx.config.targets, superb.setup, superb.models[n], superb.labels[n])
         summary = evaluate(DTPolicy(model, ctx.plan.eval_episodes), targets)
         record = {"seed": seed, "column": column.key, "epoch": ctx.config.dt.steps, **summary}
         evaluations.append(record)
