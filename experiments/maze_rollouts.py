@@ -23,6 +23,7 @@ It reads only files the run wrote; it needs the run's dataset (cached or on disk
 from __future__ import annotations
 
 import argparse
+import textwrap
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -186,7 +187,7 @@ def plot(traces: dict[str, dict[str, Any]], path: Path, title: str) -> None:
         ax.set_xticks([])
         ax.set_yticks([])
     axes[0][0].legend(loc="lower right", fontsize=8)
-    fig.suptitle(title)
+    fig.suptitle("\n".join(textwrap.wrap(title, width=45 * len(keys))))  # fits one panel
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
