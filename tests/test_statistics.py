@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -236,3 +237,52 @@ def test_bad_settings_are_refused() -> None:
     with pytest.raises(SuperbError, match="between 0 and 1"):
         aggregate_metrics(EXAMPLE, confidence=95)
     assert score_matrices([]).scores == {}
+
+
+# ------------------------------------------------------------- superb report --pool
+def _seed_run(root: Path, name: str, dataset: str, seeds: list[int], scores: dict, **plan) -> Path:
+    """A finished run directory as `superb run` leaves it: config.json and results.json."""
+    from superb.pipeline.config import get_preset
+    from superb.pipeline.plan import RunPlan
+    from superb.pipeline.rundir import save_run_config
+
+    run_dir = root / name
+    run_dir.mkdir()
+    run_plan = RunPlan(dataset=dataset, methods=("rvs", "superb"), iterations=(1,), **plan)
+    save_run_config(run_dir, replace(run_plan, seeds=tuple(seeds)), get_preset("quick"))
+    results = {**result(dataset, scores, seeds), "wall_seconds": 60.0}
+    (run_dir / "results.json").write_text(json.dumps(results))
+    return run_dir
+
+
+def test_report_pool_makes_seeds_run_apart_one_row(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    a = _seed_run(tmp_path, "a", "maze", [0], {"rvs": [10.0], "sb1": [40.0]})
+    b = _seed_run(tmp_path, "b", "maze", [1, 2], {"rvs": [20.0, 60.0], "sb1": [70.0, 100.0]})
+    other = _seed_run(tmp_path, "c", "other", [0], {"rvs": [5.0], "sb1": [15.0]})
+    args = ["report", str(a), str(b), str(other), "--out", str(tmp_path / "plots")]
+    text = invoke([*args, "--pool", "--bootstrap-reps", "50"], capsys)
+    rows = {line.split("|")[1].strip(): line for line in text.splitlines() if "|" in line}
+    # RvS over the three seeds: mean 30, population std sqrt(((-20)^2 + (-10)^2 + 30^2) / 3)
+    assert "maze (3 seeds)" in rows
+    assert f"30.0 ± {np.sqrt(1400 / 3):.1f}" in rows["maze (3 seeds)"]
+    assert "70.0 ± " in rows["maze (3 seeds)"]  # SB(1): (40 + 70 + 100) / 3
+    assert "other (1 seed)" in rows
+    unpooled = invoke([*args, "--bootstrap-reps", "50"], capsys)
+    assert "maze (1 seed)" in unpooled and "maze (2 seeds)" in unpooled
+
+
+def test_report_pool_refuses_runs_with_other_settings_or_the_same_seed(tmp_path: Path) -> None:
+    from superb.pipeline.report import pool_seed_runs
+
+    a = _seed_run(tmp_path, "a", "maze", [0], {"rvs": [10.0]})
+    wider = _seed_run(tmp_path, "b", "maze", [1], {"rvs": [20.0]}, eval_episodes=7)
+    with pytest.raises(SuperbError, match=r"b/config.json: field 'plan.eval_episodes': differs"):
+        pool_seed_runs([a, wider])
+    again = _seed_run(tmp_path, "c", "maze", [0], {"rvs": [30.0]})
+    with pytest.raises(SuperbError, match=r"training seed 0 is in .*a too"):
+        pool_seed_runs([a, again])
+    other_data = _seed_run(tmp_path, "d", "maze", [0], {"rvs": [30.0]}, data_seed=1)
+    (pooled,) = pool_seed_runs([a, other_data])  # another dataset seed is another run
+    assert len(pooled["seeds"]) == 2

@@ -782,6 +782,14 @@ def report(
             min=1, help="Bootstrap resamples for the aggregates' confidence intervals (rliable)."
         ),
     ] = 2000,
+    pool: Annotated[
+        bool,
+        typer.Option(
+            "--pool",
+            help="One row per dataset: pool runs that differ only in their seeds (seeds run "
+            "as separate jobs).",
+        ),
+    ] = False,
 ) -> None:
     """A Table-1 style Markdown table over runs, rliable's aggregates over datasets and seeds,
     and the plots as PNG."""
@@ -792,11 +800,12 @@ def report(
         diagnostics_table,
         load_results,
         plot_all,
+        pool_seed_runs,
         results_table,
     )
     from superb.pipeline.statistics import aggregate_metrics
 
-    results = [load_results(d) for d in run_dirs]
+    results = pool_seed_runs(run_dirs) if pool else [load_results(d) for d in run_dirs]
     typer.echo(results_table(results))
     if paper:
         names = [r["dataset"] for r in results]

@@ -19,6 +19,7 @@ import numpy as np
 from superb.common.atomic import atomic_path
 from superb.common.jsonio import read_json
 from superb.common.tables import markdown_table
+from superb.errors import SuperbError
 from superb.pipeline.columns import Column
 from superb.pipeline.statistics import (
     METRICS,
@@ -35,6 +36,7 @@ __all__ = [
     "plot_all",
     "plot_profiles",
     "pool_runs",
+    "pool_seed_runs",
     "results_table",
 ]
 
@@ -476,6 +478,61 @@ def plot_all(run_dirs: list[Path], out_dir: Path, stats: Aggregate | None = None
         if calibration is not None:
             written.append(calibration)
     return written
+
+
+def pool_seed_runs(run_dirs: list[Path]) -> list[dict[str, Any]]:
+    """The runs' results with the runs of one dataset pooled into one (``superb report
+    --pool``): seeds run as separate jobs become one Table-1 row. Pooled runs must have
+    been started with the same settings, differing only in their training and dataset seeds,
+    and no (dataset seed, training seed) may appear twice."""
+    from dataclasses import asdict
+
+    from superb.pipeline.config import config_to_dict
+    from superb.pipeline.rundir import load_run_config
+
+    groups: dict[str, list[tuple[Path, dict[str, Any], dict[str, Any]]]] = {}
+    for run_dir in map(Path, run_dirs):
+        result = load_results(run_dir)
+        plan, config = load_run_config(run_dir)
+        settings = {"plan": asdict(plan), "config": config_to_dict(config)}
+        groups.setdefault(result["dataset"], []).append((run_dir, result, settings))
+    pooled = []
+    for dataset, runs in groups.items():
+        first_dir, _, first = runs[0]
+        seen: dict[tuple[int, int], Path] = {}
+        for run_dir, _, settings in runs:
+            where = _first_difference(first, settings, ignore={"seeds", "data_seed"})
+            if where is not None:
+                raise SuperbError(
+                    f"{run_dir / 'config.json'}: field '{where}': differs from "
+                    f"{first_dir / 'config.json'}; --pool joins runs that differ only in "
+                    "their seeds"
+                )
+            data_seed = settings["plan"]["data_seed"]
+            for seed in settings["plan"]["seeds"]:
+                if (other := seen.setdefault((data_seed, seed), run_dir)) != run_dir:
+                    raise SuperbError(
+                        f"{run_dir}: dataset seed {data_seed}, training seed {seed} is in "
+                        f"{other} too; --pool counts each seed once"
+                    )
+        results = [result for _, result, _ in runs]
+        pooled.append(results[0] if len(results) == 1 else pool_runs(results, dataset))
+    return pooled
+
+
+def _first_difference(a: Any, b: Any, ignore: set[str], prefix: str = "") -> str | None:
+    """The dotted name of the first field where two nested dicts differ, or None."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            if key in ignore:
+                continue
+            name = f"{prefix}{key}"
+            if key not in a or key not in b:
+                return name
+            if (inner := _first_difference(a[key], b[key], ignore, f"{name}.")) is not None:
+                return inner
+        return None
+    return None if a == b else prefix.rstrip(".")
 
 
 def pool_runs(results: list[dict[str, Any]], name: str) -> dict[str, Any]:
