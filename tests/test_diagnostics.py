@@ -70,3 +70,44 @@ def test_calibration_on_synthetic_labels() -> None:
     # P(5 + N(0, 2) > 1) = P(Z > -2) = 0.977
     assert stats["over_fraction"] == pytest.approx(0.977, abs=0.01)
     assert stats["under_fraction"] == pytest.approx(0.00135, abs=0.001)  # P(Z < -3)
+
+
+def _antmaze_steps(xy: list[tuple[float, float]], rewards: list[float], step: float) -> object:
+    """29-d ant observations at ``xy``, each step an episode of its own (a timeout) whose
+    successor is ``step`` further east: the data's largest step is ``step``."""
+    from superb.data.trajectories import Trajectories
+
+    observations = np.zeros((len(xy), 29))
+    observations[:, :2] = xy
+    successors = observations.copy()
+    successors[:, 0] += step
+    return Trajectories.from_arrays(
+        observations,
+        np.zeros((len(xy), 8)),
+        np.asarray(rewards, dtype=np.float64),
+        timeouts=np.ones(len(xy), dtype=bool),
+        next_observations=successors,
+    )
+
+
+def test_d4rl_antmaze_true_values_by_hand() -> None:
+    """D4RL's medium evaluation map: from the reset cell (1, 1) a shortest path to the goal
+    cell (6, 6) is 10 cells long (as short as the Manhattan distance can be: (1,1) (2,1) (2,2)
+    (3,2) (3,3) (3,4) (4,4) (4,5) (4,6) (5,6) (6,6)), from (1, 2) 9; a cell is 4 units; the
+    reward is paid at (20.9, 20.5), 1.0296 from the goal cell's centre (20, 20)."""
+    from superb.envs.diagnostics import d4rl_antmaze_true_values
+
+    goal = (20.9, 20.5)
+    data = _antmaze_steps([(0.0, 0.0), (4.0, 0.0), goal, goal], [0, 0, 1, 1], step=0.25)
+    gamma = 0.997
+    values, start, start_value, start_observation = d4rl_antmaze_true_values(data, "medium", gamma)
+    to_goal = np.hypot(0.9, 0.5)
+    # ceil((40 + 1.0296 - 0.5) / 0.25) = 163 steps, ceil((36 + 1.0296 - 0.5) / 0.25) = 147
+    assert np.ceil((40 + to_goal - 0.5) / 0.25) == 163
+    expected = [-(1 - gamma**163) / (1 - gamma), -(1 - gamma**147) / (1 - gamma), 0.0, 0.0]
+    np.testing.assert_allclose(values, expected)
+    np.testing.assert_allclose(start, [0.0, 0.0])
+    assert start_value == pytest.approx(expected[0])
+    assert start_observation.shape == (29,) and np.all(start_observation[:2] == 0.0)
+    unrewarded = _antmaze_steps([(0.0, 0.0), (4.0, 0.0)], [0, 0], step=0.25)
+    assert d4rl_antmaze_true_values(unrewarded, "medium", gamma) is None

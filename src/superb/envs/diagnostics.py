@@ -21,7 +21,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["calibration", "grid_distances", "maze_true_values", "value_of_steps"]
+__all__ = [
+    "calibration",
+    "d4rl_antmaze_true_values",
+    "grid_distances",
+    "maze_true_values",
+    "task_true_values",
+    "value_of_steps",
+]
 
 
 def grid_distances(maze_map: np.ndarray, goal_ij: tuple[int, int]) -> np.ndarray:
@@ -120,6 +127,8 @@ def task_true_values(
     bound of the real overshoot."""
     from superb.envs import make
 
+    if getattr(spec, "env", None) is not None and spec.env.builder == "d4rl_antmaze":
+        return d4rl_antmaze_true_values(data, spec.env.kwargs["maze"], gamma)
     if getattr(spec, "task", None) is None or getattr(spec, "env", None) is None:
         return None
     env = make.make_env(spec)
@@ -140,6 +149,54 @@ def task_true_values(
             gamma=gamma,
             goal_tolerance=float(maze._goal_tol),
         )
+    finally:
+        env.close()
+    start_observation = np.asarray(first, dtype=np.float64).copy()
+    start_observation[:2] = start
+    return values[:-1], start, float(values[-1]), start_observation
+
+
+def d4rl_antmaze_true_values(
+    data: Any, maze: str, gamma: float
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
+    """:func:`task_true_values` for a D4RL AntMaze dataset (D4RL's own file or one made by its
+    procedure): the goal is where the data's sparse reward is paid, the centre of the
+    rewarded states (the rewards were relabelled at one goal, drawn once with D4RL's noise,
+    which the files do not record); the maze is D4RL's evaluation map; the start is the reset
+    cell. None when no step is rewarded. The maximum speed is the data's largest step, so,
+    as for OGBench's ant, the true values are optimistic and the share of labels above them
+    is a lower bound of the overshoot."""
+    from superb.data.generators.d4rl_antmaze import GOAL_RADIUS, MAZE_SCALING, cell_xy, maze_walls
+    from superb.envs.d4rl_antmaze import D4RL_START_XY, make_d4rl_antmaze_env
+
+    rewarded = np.asarray(data.rewards) > 0
+    if not rewarded.any():
+        return None
+    walls = maze_walls(maze)
+    xy = np.asarray(data.observations, dtype=np.float64)[:, :2]
+    step_lengths = np.linalg.norm(data.successor_observations()[:, :2] - xy, axis=1)
+    start = np.asarray(D4RL_START_XY, dtype=np.float64)
+
+    def xy_to_ij(p: np.ndarray) -> tuple[int, int]:
+        # the cell whose block holds p: cell (i, j) spans 4 j - 6 <= x < 4 j - 2 (likewise y)
+        i = int(np.clip(np.floor((p[1] + 6.0) / MAZE_SCALING), 0, walls.shape[0] - 1))
+        j = int(np.clip(np.floor((p[0] + 6.0) / MAZE_SCALING), 0, walls.shape[1] - 1))
+        return i, j
+
+    values = maze_true_values(
+        np.vstack([xy, start[None]]),
+        walls,
+        xy[rewarded].mean(axis=0),
+        xy_to_ij=xy_to_ij,
+        ij_to_xy=cell_xy,
+        maze_unit=MAZE_SCALING,
+        max_speed=float(step_lengths.max()),
+        gamma=gamma,
+        goal_tolerance=GOAL_RADIUS,
+    )
+    env = make_d4rl_antmaze_env(maze, seed=0)
+    try:
+        first, _ = env.reset(seed=0)
     finally:
         env.close()
     start_observation = np.asarray(first, dtype=np.float64).copy()
