@@ -111,3 +111,13 @@ def test_d4rl_antmaze_true_values_by_hand() -> None:
     assert start_observation.shape == (29,) and np.all(start_observation[:2] == 0.0)
     unrewarded = _antmaze_steps([(0.0, 0.0), (4.0, 0.0)], [0, 0], step=0.25)
     assert d4rl_antmaze_true_values(unrewarded, "medium", gamma) is None
+
+
+def test_calibration_near_the_goal_is_the_tenth_with_the_highest_true_values() -> None:
+    truth = -np.arange(1000.0)  # 0 (at the goal) down to -999
+    labels = truth.copy()
+    labels[:100] += 5.0  # the 100 states nearest the goal overestimated
+    labels[500:550] += 5.0  # and 50 far away
+    stats = calibration(labels, truth, margin=1.0)
+    assert stats["over_fraction"] == pytest.approx(150 / 1000)
+    assert stats["over_fraction_near_goal"] == pytest.approx(1.0)

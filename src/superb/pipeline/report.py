@@ -193,6 +193,7 @@ def diagnostics_table(result: dict[str, Any]) -> str:
         ("true_value_at_start", "true value at start"),
         ("true_mean_error", "mean error vs true"),
         ("true_over_fraction", "overestimated"),
+        ("true_over_fraction_near_goal", "overestimated near goal"),
     ]
     rows = []
     for seed, per_iteration in sorted(result.get("label_statistics", {}).items()):
