@@ -81,7 +81,8 @@ def maze_true_values(
     goal_xy = np.asarray(goal_xy, dtype=np.float64)
     distances = grid_distances(maze_map, tuple(xy_to_ij(goal_xy)))
     cells = np.array([xy_to_ij(p) for p in positions_xy], dtype=np.int64)
-    centres = np.array([ij_to_xy(tuple(c)) for c in cells], dtype=np.float64)
+    distinct, which = np.unique(cells, axis=0, return_inverse=True)
+    centres = np.array([ij_to_xy(tuple(c)) for c in distinct], dtype=np.float64)[which.ravel()]
     cell_distance = distances[cells[:, 0], cells[:, 1]].astype(np.float64)
     goal_centre = np.asarray(ij_to_xy(tuple(xy_to_ij(goal_xy))), dtype=np.float64)
     # to the own cell's centre, centre to centre along the grid, then to the goal point
@@ -141,23 +142,33 @@ def task_true_values(
     try:
         first, _ = env.reset(seed=0)
         maze = env.unwrapped
-        xy = np.asarray(data.observations, dtype=np.float64)[:, :2]
-        step_lengths = np.linalg.norm(data.successor_observations()[:, :2] - xy, axis=1)
-        start = np.asarray(maze.task_infos[maze.cur_task_id - 1]["init_xy"], dtype=np.float64)
-        values = maze_true_values(
-            np.vstack([xy, start[None]]),
-            maze.maze_map,
-            np.asarray(maze.cur_goal_xy),
+        return _values_with_start(
+            data,
+            np.asarray(maze.task_infos[maze.cur_task_id - 1]["init_xy"], dtype=np.float64),
+            first,
+            gamma,
+            maze_map=maze.maze_map,
+            goal_xy=np.asarray(maze.cur_goal_xy),
             xy_to_ij=lambda p: tuple(maze.xy_to_ij(p)),
             ij_to_xy=lambda ij: np.asarray(maze.ij_to_xy(ij)),
             maze_unit=float(maze._maze_unit),
-            max_speed=float(step_lengths.max()),
-            gamma=gamma,
             goal_tolerance=float(maze._goal_tol),
         )
     finally:
         env.close()
-    start_observation = np.asarray(first, dtype=np.float64).copy()
+
+
+def _values_with_start(
+    data: Any, start: np.ndarray, first_observation: np.ndarray, gamma: float, **maze: Any
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """:func:`maze_true_values` of every dataset state and of ``start``, at the data's largest
+    step; the start observation is the env's reset observation with its xy at ``start``."""
+    xy = np.asarray(data.observations, dtype=np.float64)[:, :2]
+    step_lengths = np.linalg.norm(data.successor_observations()[:, :2] - xy, axis=1)
+    values = maze_true_values(
+        np.vstack([xy, start[None]]), max_speed=float(step_lengths.max()), gamma=gamma, **maze
+    )
+    start_observation = np.asarray(first_observation, dtype=np.float64).copy()
     start_observation[:2] = start
     return values[:-1], start, float(values[-1]), start_observation
 
@@ -179,9 +190,6 @@ def d4rl_antmaze_true_values(
     if not rewarded.any():
         return None
     walls = maze_walls(maze)
-    xy = np.asarray(data.observations, dtype=np.float64)[:, :2]
-    step_lengths = np.linalg.norm(data.successor_observations()[:, :2] - xy, axis=1)
-    start = np.asarray(D4RL_START_XY, dtype=np.float64)
 
     def xy_to_ij(p: np.ndarray) -> tuple[int, int]:
         # the cell whose block holds p: cell (i, j) spans 4 j - 6 <= x < 4 j - 2 (likewise y)
@@ -189,22 +197,20 @@ def d4rl_antmaze_true_values(
         j = int(np.clip(np.floor((p[0] + 6.0) / MAZE_SCALING), 0, walls.shape[1] - 1))
         return i, j
 
-    values = maze_true_values(
-        np.vstack([xy, start[None]]),
-        walls,
-        xy[rewarded].mean(axis=0),
-        xy_to_ij=xy_to_ij,
-        ij_to_xy=cell_xy,
-        maze_unit=MAZE_SCALING,
-        max_speed=float(step_lengths.max()),
-        gamma=gamma,
-        goal_tolerance=GOAL_RADIUS,
-    )
     env = make_d4rl_antmaze_env(maze, seed=0)
     try:
         first, _ = env.reset(seed=0)
     finally:
         env.close()
-    start_observation = np.asarray(first, dtype=np.float64).copy()
-    start_observation[:2] = start
-    return values[:-1], start, float(values[-1]), start_observation
+    return _values_with_start(
+        data,
+        np.asarray(D4RL_START_XY, dtype=np.float64),
+        first,
+        gamma,
+        maze_map=walls,
+        goal_xy=np.asarray(data.observations, dtype=np.float64)[rewarded, :2].mean(axis=0),
+        xy_to_ij=xy_to_ij,
+        ij_to_xy=cell_xy,
+        maze_unit=MAZE_SCALING,
+        goal_tolerance=GOAL_RADIUS,
+    )
