@@ -543,3 +543,55 @@ def test_cql_column_trains_with_corl_antmaze_rewards(
     np.testing.assert_allclose(cql_rewards(ctx), 10.0 * (data.rewards + 1.0) - 5.0)
     dense = SimpleNamespace(spec=None, data=data, setup=SimpleNamespace(rewards=data.rewards / 2))
     np.testing.assert_allclose(cql_rewards(dense), data.rewards / 2)  # not a sparse task
+
+
+class _Stopped(Exception):
+    pass
+
+
+def test_a_column_stopped_mid_training_continues_from_its_saved_state(
+    data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    """SB(2) stopped after its first of two epochs (its training state saved after every
+    epoch, its first evaluation done): resuming trains only the second epoch and ends with the
+    uninterrupted run's results and metrics, every record once, the training state removed."""
+    import superb.agents.rvs as rvs
+    from superb.pipeline import stages
+    from superb.pipeline.cli import main
+
+    straight = tmp_path / "straight"
+    invoke(run_args(straight), capsys)
+    done = only_run(straight)
+
+    monkeypatch.setattr(stages, "TRAINING_SAVE_EVERY_S", 0.0)
+    logger = stages._train_logger
+
+    def stopping(ctx, seed, column):
+        record = logger(ctx, seed, column)
+
+        def log(step, info):
+            record(step, info)
+            if column == "sb2" and step == 2:
+                raise _Stopped
+
+        return log
+
+    monkeypatch.setattr(stages, "_train_logger", stopping)
+    with pytest.raises(_Stopped):
+        main(run_args(tmp_path / "cut"))
+    cut = only_run(tmp_path / "cut")
+    saved = cut / "seed-0" / "training-sb2.msgpack"
+    assert saved.exists() and not (cut / "seed-0" / "sb2.json").exists()
+
+    monkeypatch.setattr(stages, "_train_logger", logger)
+    epochs_trained = []
+    train_epoch = rvs._train_epoch
+    monkeypatch.setattr(
+        rvs, "_train_epoch", lambda *a, **k: epochs_trained.append(1) or train_epoch(*a, **k)
+    )
+    invoke(["run", "--resume", str(cut), "--quiet"], capsys)
+    assert len(epochs_trained) == 1
+    resumed = json.loads((cut / "results.json").read_text())
+    assert comparable(resumed) == comparable(json.loads((done / "results.json").read_text()))
+    assert _metric_rows(cut) == _metric_rows(done)
+    assert not saved.exists()

@@ -113,7 +113,7 @@ from superb.common.checks import (
 )
 from superb.common.networks import MLP, ORTHOGONAL, bounded_log_std, sample_gaussian
 from superb.common.normalization import mean_std
-from superb.common.progress import progress_bar
+from superb.common.resumable import TrainingCheckpoint, run_chunks, stacked_history
 from superb.common.training import scan_updates
 from superb.data import Trajectories
 from superb.errors import SuperbError
@@ -665,6 +665,7 @@ def train_cql(
     *,
     progress: bool = False,
     log: Callable[[int, dict[str, float]], None] | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> CQLModel:
     """Train CQL on transitions ``(s, a, r, s', m)``.
 
@@ -673,7 +674,8 @@ def train_cql(
     where the step is terminal (no bootstrap) and 1 elsewhere, timeouts included. Runs
     ``config.steps`` updates in chunks of ``config.chunk_steps``; ``progress`` shows a tqdm
     bar with the latest chunk's losses, and ``log(updates_done, chunk means of
-    HISTORY_KEYS)`` is called after every chunk.
+    HISTORY_KEYS)`` is called after every chunk. With ``checkpoint``, training state is saved
+    as it goes and a stopped run continues (:func:`superb.common.resumable.run_chunks`).
     """
     if not isinstance(config, CQLConfig):
         raise SuperbError(f"config must be a CQLConfig, got {type(config).__name__}")
@@ -700,43 +702,39 @@ def train_cql(
     state = create(config, init_key, obs.shape[1], acts.shape[1])
 
     program, penalty_settings = _program(config), _penalty_settings(config)
-    history: dict[str, list[Any]] = {key: [] for key in (*HISTORY_KEYS, "step")}
-    bar = progress_bar(total=config.steps, desc="cql", unit="step", disable=not progress)
-    done = 0
-    while done < config.steps:
-        length = min(config.chunk_steps, config.steps - done)
-        state, info = _train_chunk(
+
+    def train_chunk(state: TrainState, start: int, length: int) -> tuple[TrainState, Any]:
+        return _train_chunk(
             state,
             data,
             sample_key,
-            jnp.asarray(done, jnp.int32),
+            jnp.asarray(start, jnp.int32),
             penalty_settings,
             config=program,
             length=length,
         )
-        done += length
-        for key in HISTORY_KEYS:
-            history[key].append(info[key])
-        history["step"].append(done)
-        if log is not None:
-            log(done, {key: float(info[key]) for key in HISTORY_KEYS})
-        if progress:
-            bar.set_postfix(
-                q=f"{float(info['q_mean']):.3g}",
-                td=f"{float(info['td_loss']):.3g}",
-                penalty=f"{float(info['cql_penalty']):.3g}",
-                refresh=False,
-            )
-        bar.update(length)
-    bar.close()
+
+    state, history = run_chunks(
+        train_chunk,
+        state,
+        steps=config.steps,
+        chunk_steps=config.chunk_steps,
+        history_keys=HISTORY_KEYS,
+        desc="cql",
+        progress=progress,
+        postfix=lambda info: {
+            "q": f"{float(info['q_mean']):.3g}",
+            "td": f"{float(info['td_loss']):.3g}",
+            "penalty": f"{float(info['cql_penalty']):.3g}",
+        },
+        log_chunk=log,
+        checkpoint=checkpoint,
+    )
     return CQLModel(
         params=state.params,
         obs_mean=as32(obs_mean),
         obs_std=as32(obs_std),
-        history={
-            **{key: jnp.stack(history[key]) for key in HISTORY_KEYS},
-            "step": jnp.asarray(history["step"], jnp.int32),
-        },
+        history=stacked_history(history),
         config=config,
     )
 
@@ -749,6 +747,7 @@ def train_cql_on(
     rewards: np.ndarray | None = None,
     progress: bool = False,
     log: Callable[[int, dict[str, float]], None] | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> CQLModel:
     """Train CQL on a :class:`Trajectories` dataset.
 
@@ -769,6 +768,7 @@ def train_cql_on(
         seed,
         progress=progress,
         log=log,
+        checkpoint=checkpoint,
     )
 
 

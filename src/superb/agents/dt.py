@@ -98,7 +98,7 @@ from superb.common.checkpoint import (
 )
 from superb.common.checks import finite_float_array, is_int, is_real
 from superb.common.normalization import mean_std
-from superb.common.progress import progress_bar
+from superb.common.resumable import TrainingCheckpoint, run_chunks, stacked_history
 from superb.common.training import scan_updates
 from superb.data import Trajectories
 from superb.errors import SuperbError
@@ -554,6 +554,7 @@ def train_dt(
     *,
     progress: bool = False,
     log: Callable[[int, dict[str, float]], None] | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> DTModel:
     """Train DT on the episodes of ``data`` conditioned on ``returns_to_go``.
 
@@ -561,7 +562,9 @@ def train_dt(
     relabelled), on the scale the evaluator's targets will use; it is multiplied by
     ``config.reward_scale`` inside the model. Actions must lie in [-1, 1]. Runs
     ``config.steps`` updates in chunks of ``config.chunk_steps``; ``progress`` shows a tqdm bar
-    and ``log(updates_done, chunk means of HISTORY_KEYS)`` is called after every chunk.
+    and ``log(updates_done, chunk means of HISTORY_KEYS)`` is called after every chunk. With
+    ``checkpoint``, training state is saved as it goes and a stopped run continues
+    (:func:`superb.common.resumable.run_chunks`).
     """
     if not isinstance(config, DTConfig):
         raise SuperbError(f"config must be a DTConfig, got {type(config).__name__}")
@@ -593,37 +596,33 @@ def train_dt(
     init_key, sample_key = jax.random.split(jax.random.key(seed))
     state = create(_compiled_config(config), init_key, obs.shape[1], acts.shape[1])
 
-    history: dict[str, list[Any]] = {key: [] for key in (*HISTORY_KEYS, "step")}
-    bar = progress_bar(total=config.steps, desc="dt", unit="step", disable=not progress)
-    done = 0
-    while done < config.steps:
-        length = min(config.chunk_steps, config.steps - done)
-        state, info = _train_chunk(
+    def train_chunk(state: TrainState, start: int, length: int) -> tuple[TrainState, Any]:
+        return _train_chunk(
             state,
             arrays,
             sample_key,
-            jnp.asarray(done, jnp.int32),
+            jnp.asarray(start, jnp.int32),
             config=_compiled_config(config),
             length=length,
         )
-        done += length
-        for key in HISTORY_KEYS:
-            history[key].append(info[key])
-        history["step"].append(done)
-        if log is not None:
-            log(done, {key: float(info[key]) for key in HISTORY_KEYS})
-        if progress:
-            bar.set_postfix(loss=f"{float(info['loss']):.4g}", refresh=False)
-        bar.update(length)
-    bar.close()
+
+    state, history = run_chunks(
+        train_chunk,
+        state,
+        steps=config.steps,
+        chunk_steps=config.chunk_steps,
+        history_keys=HISTORY_KEYS,
+        desc="dt",
+        progress=progress,
+        postfix=lambda info: {"loss": f"{float(info['loss']):.4g}"},
+        log_chunk=log,
+        checkpoint=checkpoint,
+    )
     return DTModel(
         params=state.params,
         obs_mean=as32(obs_mean),
         obs_std=as32(obs_std),
-        history={
-            **{key: jnp.stack(history[key]) for key in HISTORY_KEYS},
-            "step": jnp.asarray(history["step"], jnp.int32),
-        },
+        history=stacked_history(history),
         config=config,
     )
 

@@ -46,7 +46,8 @@ Choices, with the original's settings unless stated:
   implemented (the original uses none for AntMaze and locomotion).
 - Optimisers: Adam at ``learning_rate = 3e-4`` for all three networks; the actor's rate
   follows a cosine decay from ``learning_rate`` to 0 over ``steps`` updates
-  (``actor_cosine_decay``). Optimiser states are not saved: a checkpoint is for evaluation.
+  (``actor_cosine_decay``). The model file holds no optimiser states (it is for evaluation);
+  the training-state file of a ``checkpoint`` does, so a stopped run continues exactly.
 - Observations are normalised by the mean and standard deviation of the dataset's
   observations (``normalize_observations``, on by default: a common choice, e.g. CORL's; the
   original does not normalise). A feature with a smaller spread than 1e-6 is centred only.
@@ -100,7 +101,7 @@ from superb.common.checks import (
 )
 from superb.common.networks import MLP, ORTHOGONAL, gaussian_log_prob, sample_gaussian
 from superb.common.normalization import mean_std
-from superb.common.progress import progress_bar
+from superb.common.resumable import TrainingCheckpoint, run_chunks, stacked_history
 from superb.common.training import scan_updates
 from superb.data import Trajectories
 from superb.errors import SuperbError
@@ -535,6 +536,7 @@ def train_iql(
     *,
     progress: bool = False,
     log: Callable[[int, dict[str, float]], None] | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> IQLModel:
     """Train IQL on transitions ``(s, a, r, s', m)``.
 
@@ -542,7 +544,9 @@ def train_iql(
     ``rewards`` (N,) already transformed, ``masks`` (N,) 0 where the step is terminal (no
     bootstrap) and 1 elsewhere, timeouts included. Runs ``config.steps`` updates in chunks of
     ``config.chunk_steps``; ``progress`` shows a tqdm bar with the latest chunk's losses, and
-    ``log(updates_done, chunk means of HISTORY_KEYS)`` is called after every chunk.
+    ``log(updates_done, chunk means of HISTORY_KEYS)`` is called after every chunk. With
+    ``checkpoint``, training state is saved as it goes and a stopped run continues
+    (:func:`superb.common.resumable.run_chunks`).
     """
     if not isinstance(config, IQLConfig):
         raise SuperbError(f"config must be an IQLConfig, got {type(config).__name__}")
@@ -566,46 +570,40 @@ def train_iql(
         "masks": as32(mask),
     }
     init_key, sample_key = jax.random.split(jax.random.key(seed))
-    state = create(config, init_key, obs.shape[1], acts.shape[1])
-    params, opt_states = state.params, state.opt_states
 
-    history: dict[str, list[Any]] = {key: [] for key in (*HISTORY_KEYS, "step")}
-    bar = progress_bar(total=config.steps, desc="iql", unit="step", disable=not progress)
-    done = 0
-    while done < config.steps:
-        length = min(config.chunk_steps, config.steps - done)
+    def train_chunk(state: TrainState, start: int, length: int) -> tuple[TrainState, Any]:
         params, opt_states, info = _train_chunk(
-            params,
-            opt_states,
+            state.params,
+            state.opt_states,
             data,
             sample_key,
-            jnp.asarray(done, jnp.int32),
+            jnp.asarray(start, jnp.int32),
             config=config,
             length=length,
         )
-        done += length
-        for key in HISTORY_KEYS:
-            history[key].append(info[key])
-        history["step"].append(done)
-        if log is not None:
-            log(done, {key: float(info[key]) for key in HISTORY_KEYS})
-        if progress:
-            bar.set_postfix(
-                v=f"{float(info['v_mean']):.3g}",
-                q=f"{float(info['q_mean']):.3g}",
-                critic=f"{float(info['critic_loss']):.3g}",
-                refresh=False,
-            )
-        bar.update(length)
-    bar.close()
+        return TrainState(params, opt_states), info
+
+    state, history = run_chunks(
+        train_chunk,
+        create(config, init_key, obs.shape[1], acts.shape[1]),
+        steps=config.steps,
+        chunk_steps=config.chunk_steps,
+        history_keys=HISTORY_KEYS,
+        desc="iql",
+        progress=progress,
+        postfix=lambda info: {
+            "v": f"{float(info['v_mean']):.3g}",
+            "q": f"{float(info['q_mean']):.3g}",
+            "critic": f"{float(info['critic_loss']):.3g}",
+        },
+        log_chunk=log,
+        checkpoint=checkpoint,
+    )
     return IQLModel(
-        params=params,
+        params=state.params,
         obs_mean=as32(obs_mean),
         obs_std=as32(obs_std),
-        history={
-            **{key: jnp.stack(history[key]) for key in HISTORY_KEYS},
-            "step": jnp.asarray(history["step"], jnp.int32),
-        },
+        history=stacked_history(history),
         config=config,
     )
 
@@ -618,6 +616,7 @@ def train_iql_on(
     rewards: np.ndarray | None = None,
     progress: bool = False,
     log: Callable[[int, dict[str, float]], None] | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> IQLModel:
     """Train IQL on a :class:`Trajectories` dataset.
 
@@ -638,6 +637,7 @@ def train_iql_on(
         seed,
         progress=progress,
         log=log,
+        checkpoint=checkpoint,
     )
 
 

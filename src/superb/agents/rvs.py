@@ -60,7 +60,7 @@ from superb.common.networks import (
     sample_gaussian,
 )
 from superb.common.normalization import mean_std
-from superb.common.progress import progress_bar
+from superb.common.resumable import TrainingCheckpoint, run_chunks
 from superb.common.training import scan_updates
 from superb.errors import SuperbError
 
@@ -348,6 +348,7 @@ def train_policy(
     on_epoch: Callable[[int, PolicyModel], None] | None = None,
     every: int = 0,
     log: Callable[[int, dict[str, float]], None] | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> PolicyModel:
     """Fit p(a | s, g) by maximum likelihood (or MSE) on the steps ``(s, a, g)``.
 
@@ -359,6 +360,8 @@ def train_policy(
     epoch (NLL per sample summed over action dimensions for ``gaussian``, mean squared error
     for ``mse``). With ``every > 0``, ``on_epoch(epochs_done, model_so_far)`` is called every
     ``every`` epochs (for periodic evaluation); it must not keep the model beyond the call.
+    With ``checkpoint``, training state is saved between epochs and a stopped run continues
+    (:func:`superb.common.resumable.run_chunks`; keep the evaluations in its notes).
     """
     if not isinstance(config, PolicyConfig):
         raise SuperbError(f"config must be a PolicyConfig, got {type(config).__name__}")
@@ -411,27 +414,37 @@ def train_policy(
     batch_size = min(config.batch_size, n)
     steps = n // batch_size
     init_key, shuffle_key = jax.random.split(jax.random.key(seed))
-    state = create(config, init_key, inputs.shape[1], targets.shape[1])
 
-    bar = progress_bar(range(config.epochs), desc="policy", unit="epoch", disable=not progress)
-    for epoch in bar:
-        state, info = _train_epoch(
+    def train_chunk(state: TrainState, start: int, length: int) -> tuple[TrainState, Any]:
+        assert length == 1  # one chunk is one epoch
+        return _train_epoch(
             state,
             inputs,
             targets,
-            jax.random.fold_in(shuffle_key, epoch),
+            jax.random.fold_in(shuffle_key, start),
             config=config,
             batch_size=batch_size,
             steps=steps,
         )
-        if log is not None or progress:
-            loss = float(info["loss"])
-            if log is not None:
-                log(epoch + 1, {"loss": loss})
-            bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
-        if on_epoch is not None and every > 0 and (epoch + 1) % every == 0:
-            on_epoch(epoch + 1, PolicyModel(params=state.params, config=config, **stats))
-    bar.close()
+
+    def after_epoch(epochs_done: int, state: TrainState) -> None:
+        if on_epoch is not None and every > 0 and epochs_done % every == 0:
+            on_epoch(epochs_done, PolicyModel(params=state.params, config=config, **stats))
+
+    state, _ = run_chunks(
+        train_chunk,
+        create(config, init_key, inputs.shape[1], targets.shape[1]),
+        steps=config.epochs,
+        chunk_steps=1,
+        history_keys=("loss",),
+        desc="policy",
+        unit="epoch",
+        progress=progress,
+        postfix=lambda info: {"loss": f"{float(info['loss']):.4f}"},
+        log_chunk=log,
+        after_chunk=after_epoch,
+        checkpoint=checkpoint,
+    )
     return PolicyModel(params=state.params, config=config, **stats)
 
 

@@ -1,7 +1,9 @@
 """The stages of ``superb run`` for one seed: labels, one policy per column, evaluation.
 
 Every stage writes its outputs into ``seed-S/`` of the run directory and is skipped on resume
-when its record exists and its checkpoint verifies; a damaged checkpoint is trained again.
+when its record exists and its checkpoint verifies; a damaged checkpoint is trained again. A
+column stopped while it trains (a policy, DT, IQL or CQL) continues from the training state it
+saves every :data:`TRAINING_SAVE_EVERY_S` seconds (``training-<column>.msgpack``).
 Every stage is deterministic given the seed, so a resumed run ends with an uninterrupted
 run's results.
 """
@@ -20,6 +22,7 @@ import numpy as np
 
 from superb.common import jsonio
 from superb.common.atomic import atomic_path, write_text
+from superb.common.resumable import TrainingCheckpoint
 from superb.common.seeding import stage_seed
 from superb.core.augment import LabelSetup, SuperbResult, label_setup, run_superb
 from superb.core.targets import TargetRule
@@ -42,6 +45,8 @@ __all__ = [
 ]
 
 log = logging.getLogger("superb")
+
+TRAINING_SAVE_EVERY_S = 120.0  # seconds between saves of a column's training state
 
 
 @dataclass(frozen=True)
@@ -127,6 +132,22 @@ def configured_superb(
         seed=stage_seed(seed, 10),
         **options,
     )
+
+
+def _training_checkpoint(
+    ctx: Context, seed: int, column: Column, config: Any, **notes: Any
+) -> TrainingCheckpoint:
+    """Where column ``column`` of seed ``seed`` keeps its training state while it trains, so
+    that a stopped run continues mid-column (``training-<column>.msgpack``, removed once the
+    column's model is saved). ``notes``: ``save_notes``/``load_notes`` of the checkpoint."""
+    fingerprint = {
+        "column": column.key,
+        "seed": seed,
+        "config": config.to_json(),
+        "transitions": int(ctx.data.num_steps),
+    }
+    path = _seed_dir(ctx, seed) / f"training-{column.key}.msgpack"
+    return TrainingCheckpoint(path, fingerprint, every_s=TRAINING_SAVE_EVERY_S, **notes)
 
 
 def _verified(path: Path, load: Callable[[Path], Any]) -> Any:
@@ -405,6 +426,20 @@ def policy_stage(
     every = ctx.plan.eval_every if 0 < ctx.plan.eval_every < epochs else epochs
     if epochs % every:
         log.warning("eval_every %d does not divide %d epochs", every, epochs)
+
+    def restore_evaluations(saved: Any) -> None:
+        for record in saved or []:
+            evaluations.append(record)
+            ctx.metrics.add(record)
+
+    checkpoint = _training_checkpoint(
+        ctx,
+        seed,
+        column,
+        policy_config,
+        save_notes=lambda: json.loads(jsonio.dumps(evaluations)),
+        load_notes=restore_evaluations,
+    )
     ranking: dict[str, np.ndarray] = {}
     if column.kind == "pbc":  # unconditioned: every step once, in order
         ids, scores = trajectory_scores(ctx.data, ctx.setup)
@@ -420,12 +455,14 @@ def policy_stage(
         on_epoch=on_epoch,
         every=every,
         log=_train_logger(ctx, seed, column.key),
+        checkpoint=checkpoint,
     )
     if not evaluations or evaluations[-1]["epoch"] != epochs:
         on_epoch(epochs, model)
     save_policy(
         folder / f"policy-{column.key}.msgpack", model, {"column": column.key, "seed": seed}
     )
+    checkpoint.discard()
     record = _column_record(column, seed, evaluations, time.perf_counter() - start)
     write_text(folder / f"{column.key}.json", jsonio.dumps(record, indent=1))
     ctx.metrics.flush()
@@ -445,6 +482,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     folder = _seed_dir(ctx, seed)
     n = column.label_iteration
     start = time.perf_counter()
+    checkpoint = _training_checkpoint(ctx, seed, column, ctx.config.dt)
     model = train_dt(
         ctx.data,
         superb.labels[n],
@@ -452,6 +490,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
         stage_seed(seed, 30, column.seed_index),
         progress=ctx.progress,
         log=_train_logger(ctx, seed, column.key),
+        checkpoint=checkpoint,
     )
     evaluations: list[dict[str, Any]] = []
     if (evaluate := _evaluator(ctx, seed)) is not None:
@@ -461,6 +500,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
         evaluations.append(record)
         ctx.metrics.add(record)
     save_dt(folder / f"policy-{column.key}.msgpack", model, {"column": column.key, "seed": seed})
+    checkpoint.discard()
     record = _column_record(column, seed, evaluations, time.perf_counter() - start)
     write_text(folder / f"{column.key}.json", jsonio.dumps(record, indent=1))
     ctx.metrics.flush()
@@ -529,6 +569,7 @@ def value_stage(ctx: Context, seed: int, kind: str = "iql") -> dict[str, Any]:
     folder = _seed_dir(ctx, seed)
     start = time.perf_counter()
     train_on = getattr(agent, f"train_{kind}_on")
+    checkpoint = _training_checkpoint(ctx, seed, column, config)
     model = train_on(
         ctx.data,
         config,
@@ -536,8 +577,10 @@ def value_stage(ctx: Context, seed: int, kind: str = "iql") -> dict[str, Any]:
         rewards=rewards,
         progress=ctx.progress,
         log=_train_logger(ctx, seed, column.key),
+        checkpoint=checkpoint,
     )
     save(folder / f"policy-{kind}.msgpack", model, {"column": kind, "seed": seed})
+    checkpoint.discard()
     evaluations = []
     evaluate = _evaluator(ctx, seed)
     if evaluate is not None:
