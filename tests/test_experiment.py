@@ -594,4 +594,4 @@ def test_a_column_stopped_mid_training_continues_from_its_saved_state(
     resumed = json.loads((cut / "results.json").read_text())
     assert comparable(resumed) == comparable(json.loads((done / "results.json").read_text()))
     assert _metric_rows(cut) == _metric_rows(done)
-    assert not saved.exists()
+    assert not list(cut.glob("seed-0/training-*"))  # every model saved, no state left over

@@ -265,3 +265,16 @@ def test_policy_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
     continued = train(evaluated, checkpoint=checkpoint)
     _assert_same(continued.params, whole.params)
     assert evaluated == [2, 4, 6]
+
+
+def test_qrn_fit_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
+    from superb.core.qrn import QRNConfig, train_qrn
+
+    rng = np.random.default_rng(3)
+    obs, labels = rng.normal(size=(256, 2)), rng.normal(size=256)
+    config = QRNConfig(members=2, hidden=(8,), epochs=4, batch_size=64)
+    whole = train_qrn(obs, labels, config, seed=1)
+    continued = _stopped_then_continued(
+        lambda **kw: train_qrn(obs, labels, config, seed=1, **kw), tmp_path, 3
+    )
+    _assert_same(continued.params, whole.params)

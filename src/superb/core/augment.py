@@ -228,6 +228,7 @@ def run_superb(
     save_model: Callable[[int, Any], None] | None = None,
     log: Callable[[int, int, dict[str, float]], None] | None = None,
     stop: Callable[[tuple[np.ndarray, ...]], bool] | None = None,
+    checkpoint_for: Callable[[int], Any] | None = None,
 ) -> SuperbResult:
     """Algorithm 1: ``iterations`` rounds of (fresh QRN on the current labels, propose a
     label for every successor state, relabel, keep only the newest labels).
@@ -239,6 +240,8 @@ def run_superb(
     ``save_model(n, model)`` let a caller checkpoint the QRNs: a loaded model replaces training
     (labels follow from models exactly, so a resumed run gives the same labels).
     ``log(n, epoch, info)`` receives the training loss of fit ``n`` after every epoch.
+    ``checkpoint_for(n)`` gives fit ``n``'s :class:`superb.common.resumable.TrainingCheckpoint`
+    (a stopped fit then continues mid-fit).
     ``stop(labels)``, called after each new iteration's labels, ends the loop early when it
     returns true (``--iterations auto``): the run then has ``len(labels) - 1`` iterations.
     """
@@ -268,6 +271,7 @@ def run_superb(
                 stage_seed(seed, 1, n),
                 progress=progress,
                 log=None if log is None else (lambda epoch, info, n=n: log(n, epoch, info)),
+                checkpoint=None if checkpoint_for is None else checkpoint_for(n),
             )
             if save_model is not None:
                 save_model(n, model)

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -62,6 +62,7 @@ from superb.common.networks import (
     stacked_shapes,
 )
 from superb.common.normalization import mean_std
+from superb.common.resumable import TrainingCheckpoint, run_chunks
 from superb.common.training import scan_updates
 from superb.errors import DataError, SuperbError
 
@@ -352,6 +353,7 @@ def train_qrn(
     *,
     progress: bool = False,
     log: Callable[[int, dict[str, float]], None] | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> QRNModel:
     """Train a freshly initialised ensemble on ``(observations (N, D), labels (N,))``.
 
@@ -360,6 +362,8 @@ def train_qrn(
     Each epoch every member sees ``N // batch_size`` minibatches of its own permutation (the
     remainder is dropped, different samples each epoch); ``batch_size`` is capped at ``N``.
     Deterministic: the same data, config and seed give bit-identical parameters on one device.
+    With ``checkpoint``, the training state is saved between epochs and a stopped fit
+    continues (:func:`superb.common.resumable.run_chunks`).
     """
     obs = _check_observations(observations)
     n = obs.shape[0]
@@ -382,34 +386,37 @@ def train_qrn(
 
     init_key, data_key = jax.random.split(jax.random.key(int(seed)))
     params = init_params(init_key, obs.shape[1], config)
-    opt_state = jax.vmap(_optimizer(config).init)(params)
     batch_size = min(config.batch_size, n)
     num_batches = n // batch_size
+    bounds = normalised_bounds(config, target_mean, target_std)
 
-    epochs: Iterable[int] = range(config.epochs)
-    bar = None
-    if progress:
-        from superb.common.progress import progress_bar
-
-        epochs = bar = progress_bar(epochs, desc="QRN", unit="epoch")
-    for epoch in epochs:
+    def train_chunk(state: tuple[Params, Any], epoch: int, length: int) -> tuple[Any, Any]:
+        assert length == 1  # one chunk is one epoch
         params, opt_state, losses = _train_epoch(
-            params,
-            opt_state,
+            *state,
             jax.random.fold_in(data_key, epoch),
             x,
             t,
-            normalised_bounds(config, target_mean, target_std),
+            bounds,
             config=config,
             batch_size=batch_size,
             num_batches=num_batches,
         )
-        if log is not None or bar is not None:
-            loss = float(jnp.mean(losses))
-            if log is not None:
-                log(epoch + 1, {"loss": loss})
-            if bar is not None:
-                bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
+        return (params, opt_state), {"loss": jnp.mean(losses)}
+
+    (params, _), _ = run_chunks(
+        train_chunk,
+        (params, jax.vmap(_optimizer(config).init)(params)),
+        steps=config.epochs,
+        chunk_steps=1,
+        history_keys=("loss",),
+        desc="QRN",
+        unit="epoch",
+        progress=progress,
+        postfix=lambda info: {"loss": f"{float(info['loss']):.4f}"},
+        log_chunk=log,
+        checkpoint=checkpoint,
+    )
     return QRNModel(
         params=params,
         obs_mean=obs_mean,

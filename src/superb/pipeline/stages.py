@@ -2,8 +2,8 @@
 
 Every stage writes its outputs into ``seed-S/`` of the run directory and is skipped on resume
 when its record exists and its checkpoint verifies; a damaged checkpoint is trained again. A
-column stopped while it trains (a policy, DT, IQL or CQL) continues from the training state it
-saves every :data:`TRAINING_SAVE_EVERY_S` seconds (``training-<column>.msgpack``).
+model stopped while it trains (a return model, a policy, DT, IQL or CQL) continues from the
+training state it saves every :data:`TRAINING_SAVE_EVERY_S` seconds (``training-<name>.msgpack``).
 Every stage is deterministic given the seed, so a resumed run ends with an uninterrupted
 run's results.
 """
@@ -135,18 +135,19 @@ def configured_superb(
 
 
 def _training_checkpoint(
-    ctx: Context, seed: int, column: Column, config: Any, **notes: Any
+    ctx: Context, seed: int, name: str, config: Any, **notes: Any
 ) -> TrainingCheckpoint:
-    """Where column ``column`` of seed ``seed`` keeps its training state while it trains, so
-    that a stopped run continues mid-column (``training-<column>.msgpack``, removed once the
-    column's model is saved). ``notes``: ``save_notes``/``load_notes`` of the checkpoint."""
+    """Where model ``name`` (a column's key, or ``qrn-N``) of seed ``seed`` keeps its training
+    state while it trains, so that a stopped run continues mid-fit (``training-<name>.msgpack``,
+    removed once the model is saved). ``notes``: ``save_notes``/``load_notes`` of the
+    checkpoint."""
     fingerprint = {
-        "column": column.key,
+        "model": name,
         "seed": seed,
         "config": config.to_json(),
         "transitions": int(ctx.data.num_steps),
     }
-    path = _seed_dir(ctx, seed) / f"training-{column.key}.msgpack"
+    path = _seed_dir(ctx, seed) / f"training-{name}.msgpack"
     return TrainingCheckpoint(path, fingerprint, every_s=TRAINING_SAVE_EVERY_S, **notes)
 
 
@@ -188,8 +189,12 @@ def superb_stage(
             ctx.metrics.discard(seed, f"{prefix}{n}")
         return model
 
+    def checkpoint_for(n: int) -> TrainingCheckpoint:
+        return _training_checkpoint(ctx, seed, f"{prefix}{n}", ctx.config.qrn)
+
     def save_model(n: int, model: Any) -> None:
         save_qrn(folder / f"{prefix}{n}.msgpack", model, {"iteration": n, "seed": seed})
+        checkpoint_for(n).discard()
 
     def log_fit(n: int, epoch: int, info: dict[str, float]) -> None:
         _train_logger(ctx, seed, f"{prefix}{n}")(epoch, info)
@@ -205,6 +210,7 @@ def superb_stage(
         save_model=save_model,
         log=log_fit,
         stop=stop,
+        checkpoint_for=checkpoint_for,
     )
     if not variant:
         _add_diagnostics(ctx, result)
@@ -435,7 +441,7 @@ def policy_stage(
     checkpoint = _training_checkpoint(
         ctx,
         seed,
-        column,
+        column.key,
         policy_config,
         save_notes=lambda: json.loads(jsonio.dumps(evaluations)),
         load_notes=restore_evaluations,
@@ -482,7 +488,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     folder = _seed_dir(ctx, seed)
     n = column.label_iteration
     start = time.perf_counter()
-    checkpoint = _training_checkpoint(ctx, seed, column, ctx.config.dt)
+    checkpoint = _training_checkpoint(ctx, seed, column.key, ctx.config.dt)
     model = train_dt(
         ctx.data,
         superb.labels[n],
@@ -569,7 +575,7 @@ def value_stage(ctx: Context, seed: int, kind: str = "iql") -> dict[str, Any]:
     folder = _seed_dir(ctx, seed)
     start = time.perf_counter()
     train_on = getattr(agent, f"train_{kind}_on")
-    checkpoint = _training_checkpoint(ctx, seed, column, config)
+    checkpoint = _training_checkpoint(ctx, seed, column.key, config)
     model = train_on(
         ctx.data,
         config,
