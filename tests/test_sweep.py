@@ -155,6 +155,7 @@ ROOT = Path(__file__).resolve().parents[1]
     [
         ("antmaze", 2 * 2 + 1 + 2),
         ("antmaze-table1", 3 * 3),
+        ("pointmaze-table1", 3),
         ("heldout", 9 * 3 * 3),
         ("iterations", 10 * 3 + 10 * 1),
         ("screen", None),
