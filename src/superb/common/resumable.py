@@ -146,10 +146,7 @@ def _load(
         ]
         if mismatch:
             raise DataError("state", f"arrays do not match: {mismatch[0]}", str(path))
-    except DataError as error:
-        log.warning("%s: damaged training state (%s): training from the start", path, error)
-        return None
-    except (KeyError, TypeError, ValueError) as error:
+    except (DataError, KeyError, TypeError, ValueError) as error:
         log.warning("%s: damaged training state (%s): training from the start", path, error)
         return None
     return _typed_like(template, state), done, history, info.get("notes")
