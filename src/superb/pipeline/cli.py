@@ -695,7 +695,7 @@ def run(
     from superb.pipeline.metrics import check_logger
     from superb.pipeline.report import auto_table, diagnostics_table, plot_all, results_table
     from superb.pipeline.run import prepare_inputs, run_experiment
-    from superb.pipeline.rundir import load_run_config, new_run_dir
+    from superb.pipeline.rundir import check_unlocked, load_run_config, new_run_dir
 
     _setup_logging(quiet, log_level)
     check_logger(logger)
@@ -720,6 +720,7 @@ def run(
                 f"leave out {', '.join(extra)} (or start a new run)"
             )
         plan, config = load_run_config(resume)
+        check_unlocked(resume)  # before the data are read: a clear refusal, at once
         run_dir = resume
         typer.echo(f"Resuming {run_dir}")
         inputs = prepare_inputs(plan, config, progress=not quiet)

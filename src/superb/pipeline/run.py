@@ -40,7 +40,7 @@ from superb.pipeline.columns import AUTO_KEY, Column
 from superb.pipeline.config import SuperbConfig
 from superb.pipeline.metrics import MetricsLog
 from superb.pipeline.plan import RunPlan
-from superb.pipeline.rundir import save_run_config
+from superb.pipeline.rundir import run_lock, save_run_config
 from superb.pipeline.stages import (
     Context,
     dt_stage,
@@ -147,7 +147,20 @@ def run_experiment(
     """Run (or resume) every seed and column of ``plan`` in ``run_dir``; the results.
 
     ``logger="wandb"`` also sends the scalars and the config to Weights & Biases (offline).
+    The run holds ``run_dir``'s lock (:func:`superb.pipeline.rundir.run_lock`) meanwhile.
     """
+    with run_lock(run_dir):
+        return _run_locked(plan, config, run_dir, inputs, progress, logger)
+
+
+def _run_locked(
+    plan: RunPlan,
+    config: SuperbConfig,
+    run_dir: Path,
+    inputs: Inputs | None,
+    progress: bool,
+    logger: str,
+) -> dict[str, Any]:
     from superb.pipeline.report import auto_table, diagnostics_table, results_table
 
     start = time.perf_counter()

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+import socket
+from collections.abc import Iterator
 from dataclasses import asdict
 from datetime import datetime
 from pathlib import Path
@@ -15,12 +19,18 @@ from superb.pipeline.config import SuperbConfig, config_from_dict, config_to_dic
 from superb.pipeline.plan import RunPlan
 
 __all__ = [
+    "LOCK_NAME",
+    "check_unlocked",
     "config_digest",
     "dataset_folder_name",
     "load_run_config",
+    "lock_holder",
     "new_run_dir",
+    "run_lock",
     "save_run_config",
 ]
+
+LOCK_NAME = "run.lock"
 
 
 def dataset_folder_name(dataset: str) -> str:
@@ -95,3 +105,93 @@ def load_run_config(run_dir: Path) -> tuple[RunPlan, SuperbConfig]:
             "digest); finished stages used the old settings: start a new run instead"
         )
     return plan, config
+
+
+# ---------------------------------------------------------------------------- the run's lock
+def _boot_id() -> str:
+    """This boot of this machine (Linux); empty where unknown. A lock written before the
+    machine restarted names a process that no longer exists, whatever its pid."""
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text(encoding="ascii").strip()
+    except OSError:
+        return ""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: it exists
+        return True
+    return True
+
+
+def _me() -> dict[str, object]:
+    return {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "boot": _boot_id(),
+        "since": datetime.now().isoformat(timespec="seconds"),
+    }
+
+
+def lock_holder(run_dir: Path) -> dict[str, object] | None:
+    """Who holds ``run_dir``'s lock: the lock's record when a live process on this machine
+    (or any process on another machine, which cannot be checked from here) holds it; None
+    when there is no lock or it is stale (its process ended, or the machine restarted)."""
+    path = Path(run_dir) / LOCK_NAME
+    try:
+        holder = json.loads(path.read_text(encoding="utf-8"))
+        pid, host, boot = int(holder["pid"]), str(holder["host"]), str(holder.get("boot", ""))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # unreadable or half-written: treated as stale
+    if host != socket.gethostname():
+        return holder
+    if boot != _boot_id() or not _alive(pid) or pid == os.getpid():
+        return None
+    return holder
+
+
+def check_unlocked(run_dir: Path) -> None:
+    """Refuse (a :class:`SuperbError` naming the holder) a run another process is running."""
+    if (holder := lock_holder(run_dir)) is not None:
+        raise SuperbError(
+            f"{run_dir}: another process is running this run (pid {holder['pid']} on "
+            f"{holder['host']}, since {holder.get('since', '?')}); wait for it, or remove "
+            f"{Path(run_dir) / LOCK_NAME} if it is gone"
+        )
+
+
+def _create(path: Path) -> bool:
+    """Create the lock file holding this process's record; False when it exists already."""
+    try:
+        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        handle.write(json.dumps(_me()))
+    return True
+
+
+@contextlib.contextmanager
+def run_lock(run_dir: Path) -> Iterator[None]:
+    """Hold ``run_dir/run.lock`` while a run works in the folder, so that a second ``superb
+    run --resume`` or sweep on the same folder stops with an error naming the first instead
+    of both writing the same files. A stale lock (its process gone) is taken over; a lock
+    from another host is respected until its owner ends or someone removes the file."""
+    path = Path(run_dir) / LOCK_NAME
+    if not _create(path):
+        check_unlocked(run_dir)
+        path.unlink(missing_ok=True)  # stale: its process is gone
+        if not _create(path):
+            raise SuperbError(f"{run_dir}: another process started this run just now")
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            mine = json.loads(path.read_text(encoding="utf-8")).get("pid") == os.getpid()
+            if mine:
+                path.unlink()

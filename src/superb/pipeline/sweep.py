@@ -70,20 +70,23 @@ def ray_available() -> bool:
 
 
 def trial_status(trial: Trial) -> str:
-    """``done`` (results.json), ``partial`` (started: resumes), ``new``, or ``edited``: its
+    """``done`` (results.json), ``partial`` (started: resumes), ``running`` (started, and
+    another process holds its run's lock: left alone), ``new``, or ``edited``: its
     run directory was started with other settings than the spec gives the trial now. The
     stored settings are read as ``--resume`` reads them (a hand-edited ``config.json`` is an
     error naming it), so a run started by an older version, whose config lacks the fields
     added since, compares with those fields at their defaults."""
     from superb.pipeline.job import make_job
-    from superb.pipeline.rundir import config_digest, load_run_config
+    from superb.pipeline.rundir import config_digest, load_run_config, lock_holder
 
     if not (trial.run_dir / "config.json").exists():
         return "new"
     stored = load_run_config(trial.run_dir)
     if config_digest(*stored) != config_digest(*make_job(trial.options)):
         return "edited"
-    return "done" if (trial.run_dir / "results.json").exists() else "partial"
+    if (trial.run_dir / "results.json").exists():
+        return "done"
+    return "running" if lock_holder(trial.run_dir) is not None else "partial"
 
 
 def execute_trial(trial: Trial, progress: bool = False) -> Row:
@@ -378,13 +381,15 @@ def run_sweep(
             f"{edited[0].key} first, were started with other settings than the spec gives "
             "now (was the spec edited?): use another --out, or remove those run directories"
         )
-    pending = [t for t in chosen.trials if statuses[t.key] != "done"][:max_trials]
+    pending = [t for t in chosen.trials if statuses[t.key] in ("partial", "new")][:max_trials]
     counts = {
-        s: sum(statuses[t.key] == s for t in chosen.trials) for s in ("done", "partial", "new")
+        s: sum(statuses[t.key] == s for t in chosen.trials)
+        for s in ("done", "partial", "new", "running")
     }
     echo(
         f"{len(chosen.trials)} trials: {counts['done']} finished, {counts['partial']} to resume, "
         f"{counts['new']} new"
+        + (f", {counts['running']} running in another process" if counts["running"] else "")
         + (f"; running {len(pending)} (--max-trials)" if max_trials is not None else "")
     )
     rows = {
