@@ -112,6 +112,13 @@ def test_a_sweep_leaves_a_trial_another_process_runs(tmp_path, other_process) ->
     assert trial_status(trial) == "partial"
     _write_lock(trial.run_dir, other_process.pid)
     assert trial_status(trial) == "running"
+    # a serial sweep that reaches it (it was partial when the sweep began) leaves it alone:
+    # no row, so not counted as this sweep's failure, and the holder's lock stays
+    from superb.pipeline.sweep import run_serial
+
+    rows: list = []
+    run_serial([trial], rows.append, progress=False)
+    assert rows == [] and lock_holder(trial.run_dir)["pid"] == other_process.pid
 
 
 def test_resume_of_a_running_run_exits_with_one_line_at_once(tmp_path, other_process) -> None:

@@ -163,8 +163,13 @@ def describe(row: Row) -> str:
 
 # ------------------------------------------------------------------------ engines
 def run_serial(trials: list[Trial], on_done: OnDone, progress: bool) -> None:
-    """The trials one after another in this process."""
+    """The trials one after another in this process. A trial another process started since
+    the sweep began (its run is locked: e.g. a second sweep of the same spec) is left to it,
+    with no row: it is not this sweep's failure."""
     for trial in trials:
+        if trial_status(trial) == "running":
+            log.info("%s: running in another process, left to it", trial.key)
+            continue
         on_done(execute_trial(trial, progress=progress))
 
 
