@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -94,3 +96,28 @@ def random_dataset(
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+def trial_of_an_older_run(tmp_path: Path, top_k: int = 5):
+    """A one-trial sweep (antmaze-medium-diverse, rvs and SB(1-3), ``augment.top_k``) whose
+    run directory holds a real ``config.json`` written before the dt, cql and
+    policy.normalize_inputs fields existed (quick with top-5 proposals), as if partly run."""
+    import shutil
+
+    from superb.pipeline.sweep_spec import spec_from_fields
+
+    fields = {
+        "datasets": ["antmaze-medium-diverse"],
+        "methods": "rvs,superb",
+        "iterations": "1,2,3",
+        "data_seeds": [0],
+        "seeds": [0],
+        "episodes": 20,
+        "set": [f"augment.top_k={top_k}"],
+    }
+    out = tmp_path / f"out{top_k}"
+    (trial,) = spec_from_fields(fields, tmp_path / "s.toml", out).trials
+    trial.run_dir.mkdir(parents=True)
+    old = Path(__file__).parent / "data" / "run-config-older-version.json"
+    shutil.copy(old, trial.run_dir / "config.json")
+    return trial

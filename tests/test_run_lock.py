@@ -12,6 +12,7 @@ import pytest
 
 from superb.errors import SuperbError
 from superb.pipeline.rundir import LOCK_NAME, _boot_id, lock_holder, run_lock
+from tests.conftest import trial_of_an_older_run
 
 
 def _write_lock(run_dir: Path, pid: int, **fields: str) -> None:
@@ -89,26 +90,9 @@ def test_the_lock_is_released_when_the_run_fails_and_a_second_entry_is_refused(
 
 
 def test_a_sweep_leaves_a_trial_another_process_runs(tmp_path, other_process) -> None:
-    import shutil
-
     from superb.pipeline.sweep import trial_status
-    from superb.pipeline.sweep_spec import spec_from_fields
 
-    fields = {
-        "datasets": ["antmaze-medium-diverse"],
-        "methods": "rvs,superb",
-        "iterations": "1,2,3",
-        "data_seeds": [0],
-        "seeds": [0],
-        "episodes": 20,
-        "set": ["augment.top_k=5"],
-    }
-    (trial,) = spec_from_fields(fields, tmp_path / "s.toml", tmp_path / "out").trials
-    trial.run_dir.mkdir(parents=True)
-    shutil.copy(
-        Path(__file__).parent / "data" / "run-config-older-version.json",
-        trial.run_dir / "config.json",
-    )
+    trial = trial_of_an_older_run(tmp_path)
     assert trial_status(trial) == "partial"
     _write_lock(trial.run_dir, other_process.pid)
     assert trial_status(trial) == "running"

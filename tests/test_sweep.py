@@ -16,7 +16,7 @@ import pytest
 
 from superb.errors import SuperbError
 from superb.pipeline.sweep_spec import spec_from_fields
-from tests.conftest import TINY_SETTINGS, invoke, tiny_overrides
+from tests.conftest import TINY_SETTINGS, invoke, tiny_overrides, trial_of_an_older_run
 
 DATASETS = ["pointmaze-medium-stitch-singletask", "pointmaze-medium-stitch-singletask-task2"]
 TINY_SPEC = f"""
@@ -463,23 +463,8 @@ def test_a_trial_started_by_an_older_version_resumes_and_a_changed_spec_does_not
     """The trial's run directory holds a real ``config.json`` written before the dt, cql and
     policy.normalize_inputs fields existed (quick with top-5 proposals): the same settings
     today are that trial, partly run; other settings are an edit."""
-    import shutil
-
     from superb.pipeline.sweep import trial_status
 
-    fields = {
-        "datasets": ["antmaze-medium-diverse"],
-        "methods": "rvs,superb",
-        "iterations": "1,2,3",
-        "data_seeds": [0],
-        "seeds": [0],
-        "episodes": 20,
-        "set": ["augment.top_k=5"],
-    }
-    old = Path(__file__).parent / "data" / "run-config-older-version.json"
     for top_k, status in ((5, "partial"), (4, "edited")):
-        fields["set"] = [f"augment.top_k={top_k}"]
-        (trial,) = spec_from_fields(fields, tmp_path / "s.toml", tmp_path / f"out{top_k}").trials
-        trial.run_dir.mkdir(parents=True)
-        shutil.copy(old, trial.run_dir / "config.json")
+        trial = trial_of_an_older_run(tmp_path, top_k)
         assert trial_status(trial) == status
