@@ -179,14 +179,27 @@ def _iql_data():
     )
 
 
-def _stopped_then_continued(train, tmp_path, stop_at: int):
+def _counting(monkeypatch, module, name: str) -> list:
+    """Count the calls of ``module.name`` (a learner's jitted chunk or epoch) from now on."""
+    calls: list = []
+    original = getattr(module, name)
+    monkeypatch.setattr(module, name, lambda *a, **k: calls.append(1) or original(*a, **k))
+    return calls
+
+
+def _stopped_then_continued(train, tmp_path, stop_at: int, monkeypatch, chunk):
     """``train(log=..., checkpoint=...)`` stopped after the chunk ending at ``stop_at``, then
-    run again with the same checkpoint."""
+    run again with the same checkpoint. The state was saved one chunk before the stop, so
+    the continued run must train exactly two chunks (``chunk``: the learner's module and
+    the name of its chunk function); a run that ignored the saved state would train all."""
     checkpoint = TrainingCheckpoint(tmp_path / "state.msgpack", {"seed": 7}, every_s=0)
     with pytest.raises(Stop):
         train(log=_stopping_at(stop_at), checkpoint=checkpoint)
     assert checkpoint.path.exists()
-    return train(checkpoint=checkpoint)
+    calls = _counting(monkeypatch, *chunk)
+    continued = train(checkpoint=checkpoint)
+    assert len(calls) == 2
+    return continued
 
 
 def _assert_same_model(continued, whole) -> None:
@@ -196,20 +209,26 @@ def _assert_same_model(continued, whole) -> None:
         np.testing.assert_array_equal(continued.history[key], whole.history[key])
 
 
-def test_cql_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
+def test_cql_stopped_and_continued_matches_uninterrupted(tmp_path, monkeypatch) -> None:
     """CQL carries a PRNG key in its state (the actions sampled inside updates)."""
+    from superb.agents import cql
     from superb.agents.cql import train_cql
     from tests.test_cql import CONFIG, bandit_data
 
     config = dataclasses.replace(CONFIG, steps=60, chunk_steps=20)
     whole = train_cql(*bandit_data(), config, seed=7)
     continued = _stopped_then_continued(
-        lambda **kw: train_cql(*bandit_data(), config, seed=7, **kw), tmp_path, 40
+        lambda **kw: train_cql(*bandit_data(), config, seed=7, **kw),
+        tmp_path,
+        40,
+        monkeypatch,
+        (cql, "_train_chunk"),
     )
     _assert_same_model(continued, whole)
 
 
-def test_dt_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
+def test_dt_stopped_and_continued_matches_uninterrupted(tmp_path, monkeypatch) -> None:
+    from superb.agents import dt
     from superb.agents.dt import train_dt
     from tests.test_dt import TOY, _toy_data
 
@@ -217,18 +236,27 @@ def test_dt_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
     config = dataclasses.replace(TOY, steps=30, chunk_steps=10)
     whole = train_dt(data, rtg, config, seed=3)
     continued = _stopped_then_continued(
-        lambda **kw: train_dt(data, rtg, config, seed=3, **kw), tmp_path, 20
+        lambda **kw: train_dt(data, rtg, config, seed=3, **kw),
+        tmp_path,
+        20,
+        monkeypatch,
+        (dt, "_train_chunk"),
     )
     _assert_same_model(continued, whole)
 
 
-def test_iql_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
+def test_iql_stopped_and_continued_matches_uninterrupted(tmp_path, monkeypatch) -> None:
+    from superb.agents import iql
     from superb.agents.iql import IQLConfig, train_iql
 
     config = IQLConfig(hidden=(16, 16), steps=60, chunk_steps=20, batch_size=32, discount=0.9)
     whole = train_iql(*_iql_data(), config, seed=7)
     continued = _stopped_then_continued(
-        lambda **kw: train_iql(*_iql_data(), config, seed=7, **kw), tmp_path, 40
+        lambda **kw: train_iql(*_iql_data(), config, seed=7, **kw),
+        tmp_path,
+        40,
+        monkeypatch,
+        (iql, "_train_chunk"),
     )
     _assert_same_model(continued, whole)
     # the oracle is not trivially met: fewer updates give other parameters
@@ -236,8 +264,9 @@ def test_iql_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
     assert not np.array_equal(_leaves(short.params)[0], _leaves(whole.params)[0])
 
 
-def test_policy_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
+def test_policy_stopped_and_continued_matches_uninterrupted(tmp_path, monkeypatch) -> None:
     """Epochs are the policy's chunks; the periodic evaluations come back from the notes."""
+    from superb.agents import rvs
     from superb.agents.rvs import PolicyConfig, train_policy
 
     rng = np.random.default_rng(2)
@@ -262,12 +291,15 @@ def test_policy_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
         train(evaluated, log=_stopping_at(5), checkpoint=checkpoint)
     assert evaluated == [2, 4]
     evaluated.clear()  # a fresh process: nothing but the saved notes
+    epochs = _counting(monkeypatch, rvs, "_train_epoch")
     continued = train(evaluated, checkpoint=checkpoint)
     _assert_same(continued.params, whole.params)
-    assert evaluated == [2, 4, 6]
+    assert len(epochs) == 2  # epochs 5 and 6: the state was saved after epoch 4
+    assert evaluated == [2, 4, 6]  # 2 and 4 from the notes, 6 evaluated now
 
 
-def test_qrn_fit_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
+def test_qrn_fit_stopped_and_continued_matches_uninterrupted(tmp_path, monkeypatch) -> None:
+    from superb.core import qrn
     from superb.core.qrn import QRNConfig, train_qrn
 
     rng = np.random.default_rng(3)
@@ -275,6 +307,10 @@ def test_qrn_fit_stopped_and_continued_matches_uninterrupted(tmp_path) -> None:
     config = QRNConfig(members=2, hidden=(8,), epochs=4, batch_size=64)
     whole = train_qrn(obs, labels, config, seed=1)
     continued = _stopped_then_continued(
-        lambda **kw: train_qrn(obs, labels, config, seed=1, **kw), tmp_path, 3
+        lambda **kw: train_qrn(obs, labels, config, seed=1, **kw),
+        tmp_path,
+        3,
+        monkeypatch,
+        (qrn, "_train_epoch"),
     )
     _assert_same(continued.params, whole.params)
