@@ -93,6 +93,15 @@ def test_a_sweep_leaves_a_trial_another_process_runs(tmp_path, other_process) ->
     from superb.pipeline.sweep import trial_status
 
     trial = trial_of_an_older_run(tmp_path)
+    config = trial.run_dir / "config.json"
+    # a run that has taken the lock but not yet written its config.json is running, not new
+    saved = config.read_bytes()
+    config.unlink()
+    assert trial_status(trial) == "new"
+    _write_lock(trial.run_dir, other_process.pid)
+    assert trial_status(trial) == "running"
+    (trial.run_dir / LOCK_NAME).unlink()
+    config.write_bytes(saved)
     assert trial_status(trial) == "partial"
     _write_lock(trial.run_dir, other_process.pid)
     assert trial_status(trial) == "running"

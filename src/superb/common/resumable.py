@@ -140,9 +140,9 @@ def _load(
         plain = _plain(template)
         state = serialization.from_state_dict(plain, saved["state"])
         mismatch = [
-            f"{np.shape(a)} {np.asarray(a).dtype} vs {np.shape(b)} {np.asarray(b).dtype}"
+            f"{a.shape} {a.dtype} vs {np.shape(b)} {np.asarray(b).dtype}"
             for a, b in zip(jax.tree.leaves(plain), jax.tree.leaves(state), strict=True)
-            if np.shape(a) != np.shape(b) or np.asarray(a).dtype != np.asarray(b).dtype
+            if a.shape != np.shape(b) or a.dtype != np.asarray(b).dtype
         ]
         if mismatch:
             raise DataError("state", f"arrays do not match: {mismatch[0]}", str(path))
@@ -221,10 +221,6 @@ def stacked_history(history: dict[str, list[Any]]) -> dict[str, Any]:
     import jax.numpy as jnp
 
     return {
-        **{
-            key: jnp.stack([jnp.asarray(v) for v in values])
-            for key, values in history.items()
-            if key != "step"
-        },
+        **{key: jnp.stack(values) for key, values in history.items() if key != "step"},
         "step": jnp.asarray(np.asarray(history["step"]), jnp.int32),
     }

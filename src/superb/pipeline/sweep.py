@@ -79,8 +79,8 @@ def trial_status(trial: Trial) -> str:
     from superb.pipeline.job import make_job
     from superb.pipeline.rundir import config_digest, load_run_config, lock_holder
 
-    if not (trial.run_dir / "config.json").exists():
-        return "new"
+    if not (trial.run_dir / "config.json").exists():  # its run may have just taken the lock
+        return "running" if lock_holder(trial.run_dir) is not None else "new"
     stored = load_run_config(trial.run_dir)
     if config_digest(*stored) != config_digest(*make_job(trial.options)):
         return "edited"
