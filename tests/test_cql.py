@@ -81,6 +81,20 @@ def test_penalty_of_a_constant_critic_under_uniform_sampling() -> None:
         assert float(got[0]) == pytest.approx(t * math.log(k) + a * math.log(2.0), rel=1e-5)
 
 
+def test_penalty_clip_floors_each_states_term() -> None:
+    """CORL's cql_clip_diff_min: a state whose data Q towers over the sampled ones (a term of
+    about -300 here) counts as -200; the others are unchanged. Hand-computed: two uniform
+    actions of density 1/2 (A = 1) with Q = 0 give log(2 e^(log 2)) = 2 log 2."""
+    q_sampled = jnp.zeros((3, 2))
+    log_densities = jnp.full((3, 2), -math.log(2.0))
+    q_data = jnp.array([300.0, 1.0, -50.0])
+    plain = 2 * math.log(2.0) - np.array([300.0, 1.0, -50.0])
+    got = cql_penalty(q_sampled, log_densities, q_data, 1.0, clip_min=-200.0)
+    np.testing.assert_allclose(np.asarray(got), [-200.0, plain[1], plain[2]], rtol=1e-6)
+    unclipped = cql_penalty(q_sampled, log_densities, q_data, 1.0)
+    np.testing.assert_allclose(np.asarray(unclipped), plain, rtol=1e-6)
+
+
 # ---------------------------------------------------------------------------- the TD target
 
 
@@ -235,7 +249,9 @@ def test_terminal_steps_do_not_bootstrap_but_timeouts_do() -> None:
         timeouts=kinds == 1,
         next_observations=np.where(kinds == 2, 2.0, 1.0)[:, None],
     )
-    model = train_cql_on(data, PLAIN, seed=0)
+    # 900 updates: the critics start near Q = 0 (CORL's 1e-2 output layer) and A' must climb
+    # to 5.5 through the target critic (steps are not compiled in: no new compile)
+    model = train_cql_on(data, dataclasses.replace(PLAIN, steps=900), seed=0)
     probe = np.linspace(-0.8, 0.8, 5)[:, None]
     for state, expected in [(-1.0, 1.0), (0.0, 1.0 + 0.9 * 5.0), (1.0, 5.0)]:
         got = q_value(model, np.full((5, 1), state), probe)
@@ -281,10 +297,10 @@ def test_lagrange_multiplier_moves_towards_the_target_gap(gap: float, direction:
     penalty = np.asarray(model.history["cql_penalty"])
     assert ((penalty > gap) if direction > 0 else (penalty < gap)).all(), penalty  # premise
     log_alpha_prime = float(model.params["log_alpha_prime"])
-    # 300 Adam steps of about the rate 1e-3 each, all in one direction
-    assert direction * log_alpha_prime > 0.15, log_alpha_prime
+    # 300 Adam steps of about the rate 1e-3 each, all in one direction, from CORL's log 1
+    assert direction * (log_alpha_prime - 1.0) > 0.15, log_alpha_prime
     weight = float(model.history["cql_alpha"][0])
-    assert direction * (weight - CONFIG.cql_alpha) > 0, weight  # alpha' started at 1
+    assert direction * (weight - math.e * CONFIG.cql_alpha) > 0, weight  # alpha' started at e
 
 
 # ---------------------------------------------------------------------------- checkpoints
@@ -377,7 +393,12 @@ def test_presets() -> None:
     quick = cql_preset("quick")
     assert quick.critic_hidden == (256, 256) and quick.steps == 50_000
     assert (quick.cql_n_actions, quick.backup_n_actions, quick.lagrange) == (4, 4, True)
-    assert quick.discount is None  # the run's label discount
+    assert quick.discount == 0.99  # CORL's, not the run's label discount
+    # CORL's configs/offline/cql: AntMaze normalize false, cql_clip_diff_min -200; Gym
+    # normalize true, no clip
+    assert (paper.normalize_observations, paper.penalty_clip_min) == (False, -200.0)
+    assert (quick.normalize_observations, quick.penalty_clip_min) == (False, -200.0)
+    assert (gym.normalize_observations, gym.penalty_clip_min) == (True, None)
     with pytest.raises(SuperbError, match="unknown cql preset"):
         cql_preset("fast")
 
@@ -423,3 +444,30 @@ def test_invalid_training_inputs_raise_one_line() -> None:
         update(state, batch, {"steps": 1})
     with pytest.raises(SuperbError, match="discount"):
         update(state, batch, dataclasses.replace(CONFIG, discount=None))
+
+
+def test_initialisation_is_corls() -> None:
+    """CORL's init_module_weights on the AntMaze networks: critic hidden kernels orthogonal at
+    gain sqrt(2) (W^T W = 2 I), the critic's output column of norm 1e-2 (orthogonal at gain
+    1e-2); the actor's hidden kernels PyTorch's nn.Linear default, uniform in +-1/sqrt(fan_in)
+    (standard deviation 1/sqrt(3 fan_in)), its output Xavier-uniform at gain 1e-2, in
+    +-1e-2 sqrt(6 / (fan_in + fan_out)). Biases zero."""
+    from superb.agents.cql import _init_params
+
+    config = cql_preset("paper")
+    params = _init_params(config, jax.random.PRNGKey(0), obs_dim=29, act_dim=8)
+    q1 = params["critic"]["params"]["q1"]
+    hidden = np.asarray(q1["Dense_1"]["kernel"])  # 256 x 256
+    np.testing.assert_allclose(hidden.T @ hidden, 2.0 * np.eye(256), atol=1e-4)
+    out = np.asarray(q1["Dense_5"]["kernel"])  # 256 x 1
+    assert np.linalg.norm(out) == pytest.approx(1e-2, rel=1e-4)
+    trunk = params["actor"]["params"]["trunk"]
+    first = np.asarray(trunk["Dense_0"]["kernel"])  # 29 x 256
+    assert np.abs(first).max() <= 1 / math.sqrt(29)
+    assert first.std() == pytest.approx(1 / math.sqrt(3 * 29), rel=0.05)
+    head = np.asarray(trunk["Dense_3"]["kernel"])  # 256 x 16
+    assert np.abs(head).max() <= 1e-2 * math.sqrt(6 / (256 + 16))
+    assert head.std() == pytest.approx(1e-2 * math.sqrt(2 / (256 + 16)), rel=0.05)
+    for tree in (params["critic"], params["actor"]):
+        for leaf in jax.tree.leaves(tree["params"]):
+            assert leaf.ndim == 2 or not np.asarray(leaf).any()  # biases are zero

@@ -518,8 +518,9 @@ def test_dt_and_rvsr_columns_train_on_their_labels(
 def test_cql_column_trains_with_corl_antmaze_rewards(
     data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """CQL beside IQL: its own column and checkpoint, the run's label discount, and CORL's
-    sparse-task rewards 10 r - 5 (the point maze's success - 1 rewards are r - 1)."""
+    """CQL beside IQL: its own column and checkpoint, CORL's discount 0.99 (not the run's
+    label discount, 0.997 here), and CORL's sparse-task rewards 10 r - 5 (the point maze's
+    success - 1 rewards are r - 1)."""
     from superb.agents.cql import load_cql
     from superb.envs import datasets
     from superb.pipeline.stages import cql_rewards
@@ -533,7 +534,8 @@ def test_cql_column_trains_with_corl_antmaze_rewards(
     results = json.loads((run_dir / "results.json").read_text())
     assert results["columns"] == ["bc", "cql"]
     model = load_cql(run_dir / "seed-0" / "policy-cql.msgpack")
-    assert model.config.discount == results["gamma"] == 0.997 and model.config.steps == 20
+    assert results["gamma"] == 0.997 and model.config.discount == 0.99
+    assert model.config.steps == 20
     (record,) = results["records"]["cql"]
     assert record["last"]["episodes"] == 2
     data, _ = datasets.load(DATASET, size=2000)

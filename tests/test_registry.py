@@ -164,6 +164,10 @@ def test_iql_column_scales_locomotion_rewards() -> None:
         for lo, hi in zip(data.episode_starts[:-1], data.episode_starts[1:], strict=True)
     ]
     np.testing.assert_allclose(iql_rewards(ctx), rewards * 1000.0 / (max(returns) - min(returns)))
+    # CQL keeps Gym's rewards as they are (CORL's Gym CQL: normalize_reward false)
+    from superb.pipeline.stages import cql_rewards
+
+    np.testing.assert_array_equal(cql_rewards(ctx), data.rewards)
 
 
 def test_dense_maze2d_has_its_own_reference_scores() -> None:

@@ -112,6 +112,31 @@ def test_a_sweep_leaves_a_trial_another_process_runs(tmp_path, other_process) ->
     rows: list = []
     run_serial([trial], rows.append, progress=False)
     assert rows == [] and lock_holder(trial.run_dir)["pid"] == other_process.pid
+    # so does a Ray worker's trial (execute_trial is what it runs): no row, not a failure
+    from superb.pipeline.sweep import execute_trial
+
+    assert execute_trial(trial) is None and not (trial.run_dir / "error.txt").exists()
+
+
+def test_a_trial_another_process_starts_between_the_check_and_the_lock_is_left_to_it(
+    tmp_path, other_process, monkeypatch
+) -> None:
+    """The race: the trial is free when looked at, taken when its run takes the lock."""
+    from superb.pipeline import sweep
+
+    trial = trial_of_an_older_run(tmp_path)
+    assert sweep.trial_status(trial) == "partial"
+
+    def the_other_process_gets_there_first(trial, progress):
+        _write_lock(trial.run_dir, other_process.pid)
+        with run_lock(trial.run_dir):
+            raise AssertionError("entered a run another process holds")
+
+    monkeypatch.setattr(sweep, "_results", the_other_process_gets_there_first)
+    rows: list = []
+    sweep.run_serial([trial], rows.append, progress=False)
+    assert rows == [] and lock_holder(trial.run_dir)["pid"] == other_process.pid
+    assert not (trial.run_dir / "error.txt").exists()
 
 
 def test_resume_of_a_running_run_exits_with_one_line_at_once(tmp_path, other_process) -> None:

@@ -468,3 +468,34 @@ def test_a_trial_started_by_an_older_version_resumes_and_a_changed_spec_does_not
     for top_k, status in ((5, "partial"), (4, "edited")):
         trial = trial_of_an_older_run(tmp_path, top_k)
         assert trial_status(trial) == status
+
+
+def test_a_trial_without_a_column_does_not_depend_on_that_columns_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A new CQL (or DT, IQL) default changes what a run with that column computes, and
+    nothing of a run without it: the AntMaze trials (rvs and SB(n), no cql) stay partial when
+    the quick preset's CQL changes, a run with a cql column becomes an edit."""
+    import dataclasses
+
+    from superb.pipeline import config as config_module
+    from superb.pipeline.rundir import save_run_config
+    from superb.pipeline.sweep import trial_status
+    from superb.pipeline.sweep_spec import spec_from_fields
+
+    trial = trial_of_an_older_run(tmp_path)
+    fields = {"datasets": ["antmaze-medium-diverse"], "methods": "rvs,cql", "seeds": [0]}
+    (with_cql,) = spec_from_fields(fields, tmp_path / "c.toml", tmp_path / "c").trials
+    from superb.pipeline.job import make_job
+
+    with_cql.run_dir.mkdir(parents=True)
+    save_run_config(with_cql.run_dir, *make_job(with_cql.options))
+    assert (trial_status(trial), trial_status(with_cql)) == ("partial", "partial")
+
+    original = config_module.cql_preset
+
+    def changed(name: str):
+        return dataclasses.replace(original(name), steps=12_345)
+
+    monkeypatch.setattr(config_module, "cql_preset", changed)
+    assert (trial_status(trial), trial_status(with_cql)) == ("partial", "edited")

@@ -46,9 +46,13 @@ rewards (:func:`antmaze_rewards`); Gym locomotion rewards are used unscaled (COR
 
 Choices, with CORL's settings unless stated:
 
-- Networks: ReLU MLPs, every kernel orthogonally initialised with scale ``sqrt(2)`` (output
-  layers included), biases zero (CORL's ``orthogonal_init=True``). Actor ``3 x 256``;
-  critics ``5 x 256`` for AntMaze and ``3 x 256`` for Gym.
+- Networks: ReLU MLPs, biases zero, initialised as CORL's ``init_module_weights``: the
+  critics' hidden kernels orthogonal at scale ``sqrt(2)`` and their output layer orthogonal
+  at ``1e-2`` (``orthogonal_init=True``); the actor's hidden kernels PyTorch's ``nn.Linear``
+  default (uniform ``+-1/sqrt(fan_in)``; CORL never passes the flag to its actor) and its
+  output layer Xavier-uniform at gain ``1e-2``. Actor ``3 x 256``; critics ``5 x 256`` for
+  AntMaze and ``3 x 256`` for Gym (CORL builds its second AntMaze critic at 3 x 256, an
+  oversight not copied).
 - Actor head: the network outputs ``(mu, raw)``; ``log sigma`` is
   ``bounded_log_std(raw + log_std_offset, log_std_min, log_std_max)`` with offset -1 and
   bounds ``[-20, 2]`` (CORL's clamp, applied here by the project's soft bound). CORL's
@@ -57,10 +61,13 @@ Choices, with CORL's settings unless stated:
   ``tanh(mu(s))``.
 - Optimisers: Adam; the actor and the temperature at ``actor_learning_rate``, the critics
   and ``alpha'`` at ``critic_learning_rate`` (CORL's pairing). No behaviour-cloning warm-up
-  (CORL's ``bc_steps``) and no clip of the penalty's difference (CORL's default ``+-inf``).
-  Initial temperature 1 and ``alpha' = 1``. Optimiser states are not saved.
-- Observations are normalised by the dataset's mean and standard deviation
-  (``normalize_observations``, CORL's ``normalize=True``); a feature with a spread below
+  (CORL's ``bc_steps = 0``). Each state's penalty term is clipped below at
+  ``penalty_clip_min`` before the mean (CORL's AntMaze ``cql_clip_diff_min = -200``; Gym: no
+  clip), in the critics' loss and in ``alpha'``'s. Initial temperature 1 and ``alpha' = e``
+  (CORL's ``log_alpha_prime = 1``). Optimiser states are not saved.
+- Observations are used as they are for AntMaze (CORL's ``normalize=false``) and
+  normalised by the dataset's mean and standard deviation for Gym
+  (``normalize_observations``, CORL's ``normalize=true``); a feature with a spread below
   1e-6 is centred only. Actions are not normalised; the action space is ``[-1, 1]`` per
   dimension and dataset actions outside it (by more than 1e-4) are rejected.
 - Minibatches of ``batch_size = 256`` transitions are drawn uniformly *with replacement*; the
@@ -76,8 +83,8 @@ Choices, with CORL's settings unless stated:
 Presets (:func:`cql_preset`): ``"paper"`` is CORL's AntMaze configuration (Lagrange with gap
 0.8, ``cql_alpha`` 5, max-target backup, critics 5 x 256, actor lr 1e-4, 1M updates);
 ``"paper-locomotion"`` its Gym one (``cql_alpha`` 10, no Lagrange, single-sample backup,
-critics 3 x 256, actor lr 3e-5); ``"quick"`` is ``paper`` with 200k updates at the run's
-label discount.
+critics 3 x 256, actor lr 3e-5, observations normalised, no penalty clip); ``"quick"`` is
+``paper`` at CPU size (2 x 256 networks, 4 samples per source, 50k updates).
 """
 
 from __future__ import annotations
@@ -145,6 +152,13 @@ CHECKPOINT_KIND = "superb-cql-v1"
 PRESETS: tuple[str, ...] = ("paper", "paper-locomotion", "quick")
 BACKUPS: tuple[str, ...] = ("single", "max")
 ALPHA_PRIME_MAX = 1e6  # clip of the Lagrange multiplier exp(log_alpha')
+INIT_LOG_ALPHA_PRIME = 1.0  # CORL's Scalar(1.0): alpha' starts at e
+# CORL's initialisation: critics orthogonal (sqrt 2) with an output layer at gain 1e-2; the
+# actor's hidden layers keep PyTorch's nn.Linear default (uniform +-1/sqrt(fan_in)), its
+# output layer Xavier-uniform at gain 1e-2. Small outputs: Q and the action start near 0.
+CRITIC_OUT_INIT = nn.initializers.orthogonal(1e-2)
+TORCH_LINEAR_INIT = nn.initializers.variance_scaling(1.0 / 3.0, "fan_in", "uniform")
+ACTOR_OUT_INIT = nn.initializers.variance_scaling(1e-4, "fan_avg", "uniform")
 # Per-chunk diagnostics (means over the chunk's updates), in model.history.
 HISTORY_KEYS: tuple[str, ...] = (
     "critic_loss",  # sum over critics of TD error + w (penalty - gap), before the update
@@ -186,7 +200,10 @@ class CQLConfig:
     log_std_min: float = -20.0
     log_std_max: float = 2.0
     log_std_offset: float = -1.0  # added to the raw log-std output before the bound
-    normalize_observations: bool = True
+    normalize_observations: bool = False  # CORL's AntMaze normalize=false (Gym: true)
+    # each state's penalty term (logsumexp - Q at the data) clipped below at this before the
+    # mean (CORL's AntMaze cql_clip_diff_min = -200); None: no clip (CORL's Gym)
+    penalty_clip_min: float | None = -200.0
     chunk_steps: int = 5000  # updates per jitted lax.scan
 
     def __post_init__(self) -> None:
@@ -206,6 +223,8 @@ class CQLConfig:
                 raise SuperbError(f"cql {name} must be a positive int, got {value!r}")
         if self.discount is not None:
             _check_real("discount", self.discount, 0.0, 1.0, high_open=True)
+        if self.penalty_clip_min is not None:
+            _check_real("penalty_clip_min", self.penalty_clip_min, -math.inf, math.inf)
         _check_real("tau", self.tau, 0.0, 1.0, low_open=True)
         _check_real("cql_alpha", self.cql_alpha, 0.0, math.inf)
         _check_real("target_action_gap", self.target_action_gap, -math.inf, math.inf)
@@ -238,8 +257,10 @@ def cql_preset(name: str) -> CQLConfig:
     - ``"paper-locomotion"``: CORL's Gym settings (``cql_alpha`` 10, no Lagrange,
       single-sample backup, critics 3 x 256, actor lr 3e-5), otherwise as ``paper``.
     - ``"quick"``: CPU-sized: actor and twin critics 2 x 256, 4 samples per source for the
-      penalty and 4 for the max backup, 50_000 updates (chunks of 5000), ``discount=None``
-      (the run's label discount, as IQL's quick preset); otherwise as ``paper``. ``paper``'s
+      penalty and 4 for the max backup, 50_000 updates (chunks of 5000); otherwise as
+      ``paper``, CORL's discount 0.99 included (until 2026-12-18 the run's label discount,
+      0.997 on mazes: the Lagrange gap 0.8 is in Q's units, which that discount made 3x
+      larger, so the same gap held Q 3x tighter to the data than CORL's). ``paper``'s
       update costs about 29 GFLOP of matmuls (31 critic evaluations per transition through
       5 x 256 twin critics): 1.6 updates/s on the loaded 2-core machine, about 35 h for 200k;
       the quick update costs 3.5 GFLOP, 10 updates/s there (``benchmarks/cql_throughput.py
@@ -255,6 +276,8 @@ def cql_preset(name: str) -> CQLConfig:
             cql_alpha=10.0,
             lagrange=False,
             backup="single",
+            normalize_observations=True,
+            penalty_clip_min=None,
         )
     if name == "quick":
         return CQLConfig(
@@ -264,7 +287,6 @@ def cql_preset(name: str) -> CQLConfig:
             backup_n_actions=4,
             steps=50_000,
             chunk_steps=5000,
-            discount=None,
         )
     raise SuperbError(f"unknown cql preset {name!r} (choose from {PRESETS})")
 
@@ -324,8 +346,8 @@ class _TwinCritic(nn.Module):
     def __call__(self, observations: jax.Array, actions: jax.Array) -> jax.Array:
         """``(2, ...)``: both critics' Q-values for inputs of any leading shape."""
         x = jnp.concatenate([observations, actions], axis=-1)
-        q1 = MLP(self.hidden, 1, kernel_init=ORTHOGONAL, name="q1")(x)[..., 0]
-        q2 = MLP(self.hidden, 1, kernel_init=ORTHOGONAL, name="q2")(x)[..., 0]
+        q1 = MLP(self.hidden, 1, ORTHOGONAL, CRITIC_OUT_INIT, name="q1")(x)[..., 0]
+        q2 = MLP(self.hidden, 1, ORTHOGONAL, CRITIC_OUT_INIT, name="q2")(x)[..., 0]
         return jnp.stack([q1, q2])
 
 
@@ -340,7 +362,8 @@ class _Actor(nn.Module):
 
     @nn.compact
     def __call__(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = MLP(self.hidden, 2 * self.act_dim, kernel_init=ORTHOGONAL, name="trunk")(observations)
+        trunk = MLP(self.hidden, 2 * self.act_dim, TORCH_LINEAR_INIT, ACTOR_OUT_INIT, name="trunk")
+        out = trunk(observations)
         mean, raw = jnp.split(out, 2, axis=-1)
         log_std = bounded_log_std(raw + self.log_std_offset, self.log_std_min, self.log_std_max)
         return mean, log_std
@@ -371,7 +394,7 @@ def _init_params(config: CQLConfig, key: jax.Array, obs_dim: int, act_dim: int) 
         "critic": critic,
         "target_critic": jax.tree.map(jnp.copy, critic),
         "log_temperature": jnp.asarray(math.log(config.init_temperature), jnp.float32),
-        "log_alpha_prime": jnp.zeros((), jnp.float32),
+        "log_alpha_prime": jnp.asarray(INIT_LOG_ALPHA_PRIME, jnp.float32),
     }
 
 
@@ -392,15 +415,18 @@ def cql_penalty(
     log_densities: jax.Array,
     q_data: jax.Array,
     temperature: float = 1.0,
+    clip_min: float | None = None,
 ) -> jax.Array:
-    """The CQL(H) penalty per state, ``T logsumexp_k((q_k - log q(a_k)) / T) - Q(s, a)``.
+    """The CQL(H) penalty per state, ``T logsumexp_k((q_k - log q(a_k)) / T) - Q(s, a)``,
+    clipped below at ``clip_min`` when given (CORL's ``cql_clip_diff_min``).
 
     ``q_sampled`` ``(..., K)`` are Q-values at ``K`` sampled actions, ``log_densities``
     (broadcastable to it) the log-densities of the distributions they were drawn from (the
     importance correction), ``q_data`` ``(...)`` the Q-values at the data's actions.
     """
     scaled = (q_sampled - log_densities) / temperature
-    return temperature * jax.nn.logsumexp(scaled, axis=-1) - q_data
+    penalty = temperature * jax.nn.logsumexp(scaled, axis=-1) - q_data
+    return penalty if clip_min is None else jnp.maximum(penalty, clip_min)
 
 
 def td_target(
@@ -516,9 +542,10 @@ def _update(
         q = critic.apply(critic_params, observations, actions)  # (2, B, 1 + 3n)
         q_data = q[..., 0]
         td = jnp.sum(jnp.mean(jnp.square(q_data - target), axis=-1))
-        penalty = jnp.mean(
-            cql_penalty(q[..., 1:], log_densities, q_data, config.cql_temperature), axis=-1
-        )  # (2,)
+        per_state = cql_penalty(
+            q[..., 1:], log_densities, q_data, config.cql_temperature, config.penalty_clip_min
+        )
+        penalty = jnp.mean(per_state, axis=-1)  # (2,)
         loss = td + weight * jnp.sum(penalty - gap)
         return loss, (td, penalty, jnp.min(q_data, axis=0))
 

@@ -50,12 +50,14 @@ def dense_stack(
     hidden: Sequence[int],
     out: int,
     kernel_init: Initializer = nn.linear.default_kernel_init,
+    out_init: Initializer | None = None,
 ) -> jax.Array:
     """ReLU layers of widths ``hidden`` then a linear ``out`` layer, created in the calling
-    module's compact scope (names ``Dense_0 .. Dense_len(hidden)``)."""
+    module's compact scope (names ``Dense_0 .. Dense_len(hidden)``); the output layer's
+    kernel from ``out_init`` when given, else ``kernel_init``."""
     for width in hidden:
         x = nn.relu(nn.Dense(width, kernel_init=kernel_init)(x))
-    return nn.Dense(out, kernel_init=kernel_init)(x)
+    return nn.Dense(out, kernel_init=out_init or kernel_init)(x)
 
 
 class MLP(nn.Module):
@@ -64,10 +66,11 @@ class MLP(nn.Module):
     hidden: tuple[int, ...]
     out: int
     kernel_init: Initializer = nn.linear.default_kernel_init
+    out_init: Initializer | None = None  # the output layer's kernel; None: kernel_init
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        return dense_stack(x, self.hidden, self.out, self.kernel_init)
+        return dense_stack(x, self.hidden, self.out, self.kernel_init, self.out_init)
 
 
 # ---------------------------------------------------------------------------- ensembles

@@ -59,10 +59,26 @@ def _digest(payload: dict[str, object]) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode("utf-8")).hexdigest()
 
 
+# The config sections only some columns read: a run without those columns does not depend on
+# them, so a change to their settings (a new default) leaves its results valid.
+_COLUMN_SECTIONS = {"iql": ("iql",), "dt": ("dt", "dtsb"), "cql": ("cql",)}
+
+
 def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
     """SHA-256 of the resolved plan and config as ``config.json`` holds them (canonical JSON
-    of the config read back, so that e.g. an int in a float field digests as its float)."""
-    return _digest(_payload(plan, config_from_dict(config_to_dict(config))))
+    of the config read back, so that e.g. an int in a float field digests as its float), of
+    the sections the run's columns use: two runs with equal digests compute the same thing.
+    (The file's own integrity digest, :func:`save_run_config`, covers every field.)"""
+    from superb.pipeline.columns import expand_methods
+
+    payload = _payload(plan, config_from_dict(config_to_dict(config)))
+    kinds = {c.kind for c in expand_methods(plan.methods, plan.iterations, plan.auto_iterations)}
+    sections = payload["config"]
+    assert isinstance(sections, dict)
+    for section, used_by in _COLUMN_SECTIONS.items():
+        if not kinds & set(used_by):
+            sections.pop(section)
+    return _digest(payload)
 
 
 def save_run_config(run_dir: Path, plan: RunPlan, config: SuperbConfig) -> None:
@@ -99,7 +115,8 @@ def load_run_config(run_dir: Path) -> tuple[RunPlan, SuperbConfig]:
         raise SuperbError(f"{path}: not a valid run config ({error})") from None
     stored = payload.get("digest")
     as_written = _digest({"plan": payload["plan"], "config": payload["config"]})
-    if stored not in (as_written, config_digest(plan, config)):
+    read_back = _digest(_payload(plan, config_from_dict(config_to_dict(config))))
+    if stored not in (as_written, read_back):
         raise SuperbError(
             f"{path}: field 'digest': the config was changed after the run started (or has no "
             "digest); finished stages used the old settings: start a new run instead"
@@ -155,10 +172,14 @@ def lock_holder(run_dir: Path) -> dict[str, object] | None:
     return holder
 
 
+class RunLocked(SuperbError):
+    """Another process is running this run (it holds the run folder's lock)."""
+
+
 def check_unlocked(run_dir: Path) -> None:
-    """Refuse (a :class:`SuperbError` naming the holder) a run another process is running."""
+    """Refuse (a :class:`RunLocked` naming the holder) a run another process is running."""
     if (holder := lock_holder(run_dir)) is not None:
-        raise SuperbError(
+        raise RunLocked(
             f"{run_dir}: another process is running this run (pid {holder['pid']} on "
             f"{holder['host']}, since {holder.get('since', '?')}); wait for it, or remove "
             f"{Path(run_dir) / LOCK_NAME} if it is gone"
@@ -187,7 +208,7 @@ def run_lock(run_dir: Path) -> Iterator[None]:
         check_unlocked(run_dir)
         path.unlink(missing_ok=True)  # stale: its process is gone
         if not _create(path):
-            raise SuperbError(f"{run_dir}: another process started this run just now")
+            raise RunLocked(f"{run_dir}: another process started this run just now")
     try:
         yield
     finally:

@@ -542,10 +542,12 @@ def iql_rewards(ctx: Context) -> np.ndarray:
 
 def cql_rewards(ctx: Context) -> np.ndarray:
     """The CQL column's rewards: CORL's AntMaze shaping ``10 r - 5`` of the raw 0/1 rewards
-    for sparse goal tasks (labels' rewards in {-1, 0}, i.e. r - 1), else the labels' own."""
+    for sparse goal tasks (labels' rewards in {-1, 0}, i.e. r - 1), else the labels' own:
+    Gym rewards unscaled, as CORL's Gym CQL (``normalize_reward: false``), not IQL's
+    scaling."""
     from superb.agents.cql import antmaze_rewards
 
-    rewards = iql_rewards(ctx)
+    rewards = ctx.setup.rewards
     if np.isin(rewards, (-1.0, 0.0)).all():
         return antmaze_rewards(rewards + 1.0)
     return rewards

@@ -89,12 +89,22 @@ def trial_status(trial: Trial) -> str:
     return "running" if lock_holder(trial.run_dir) is not None else "partial"
 
 
-def execute_trial(trial: Trial, progress: bool = False) -> Row:
+def execute_trial(trial: Trial, progress: bool = False) -> Row | None:
     """Run (or resume, or just read) one trial in this process; its summary row. A failure
-    is a row with ``error`` (the message; the traceback goes to ``RUN_DIR/error.txt``)."""
+    is a row with ``error`` (the message; the traceback goes to ``RUN_DIR/error.txt``). None
+    when another process runs the trial (it holds the run's lock, found before starting or
+    when taking the lock): that is no failure of this sweep's, and the other gives its row."""
+    from superb.pipeline.rundir import RunLocked
+
     start = time.perf_counter()
+    if trial_status(trial) == "running":
+        log.info("%s: running in another process, left to it", trial.key)
+        return None
     try:
         results = _results(trial, progress)
+    except RunLocked:
+        log.info("%s: started by another process just now, left to it", trial.key)
+        return None
     except Exception as error:  # one failed trial does not stop the sweep
         message = str(error) if isinstance(error, SuperbError) else repr(error)
         if not isinstance(error, SuperbError):
@@ -167,10 +177,8 @@ def run_serial(trials: list[Trial], on_done: OnDone, progress: bool) -> None:
     the sweep began (its run is locked: e.g. a second sweep of the same spec) is left to it,
     with no row: it is not this sweep's failure."""
     for trial in trials:
-        if trial_status(trial) == "running":
-            log.info("%s: running in another process, left to it", trial.key)
-            continue
-        on_done(execute_trial(trial, progress=progress))
+        if (row := execute_trial(trial, progress=progress)) is not None:
+            on_done(row)
 
 
 def thread_env(cpus: float) -> dict[str, str]:
@@ -228,8 +236,9 @@ def _ray_trainable(config: dict[str, Any]) -> None:
     if config["pin_cores"]:
         pin_to_free_cores(config["cpus"])
     logging.getLogger("superb").setLevel(logging.WARNING)
-    row = execute_trial(Trial.from_json(config["trial"]), progress=False)
-    tune.report({"row": json.dumps(jsonio.strict_json(row))})
+    trial = Trial.from_json(config["trial"])
+    row = execute_trial(trial, progress=False)  # None: another process runs it
+    tune.report({"key": trial.key, "row": json.dumps(jsonio.strict_json(row))})
 
 
 def ray_env(resources: Resources) -> dict[str, str]:
@@ -306,7 +315,9 @@ def run_ray(
         def on_trial_result(
             self, iteration: int, trials: Any, trial: Any, result: Any, **_: Any
         ) -> None:
-            report(json.loads(result["row"]))
+            reported.add(result["key"])
+            if (row := json.loads(result["row"])) is not None:  # None: run elsewhere
+                report(row)
 
         def on_trial_error(self, iteration: int, trials: Any, trial: Any, **_: Any) -> None:
             key = Trial.from_json(trial.config["trial"]).key
@@ -343,14 +354,19 @@ def run_ray(
     finally:
         if started:
             ray.shutdown()
+    from superb.pipeline.report import load_results
+
     for trial in trials:  # rows the callbacks did not bring here (Ray Client)
-        if trial.key not in reported:
-            done = (trial.run_dir / "results.json").exists()
-            on_done(
-                execute_trial(trial)
-                if done
-                else {**_identity(trial), "error": "did not finish", "seconds": 0.0}
-            )
+        if trial.key in reported:
+            continue
+        status = trial_status(trial)
+        if status == "running":  # another process's trial
+            continue
+        on_done(
+            trial_row(trial, load_results(trial.run_dir))
+            if status == "done"
+            else {**_identity(trial), "error": "did not finish", "seconds": 0.0}
+        )
     return concurrent
 
 
