@@ -240,7 +240,16 @@ def test_bad_settings_are_refused() -> None:
 
 
 # ------------------------------------------------------------- superb report --pool
-def _seed_run(root: Path, name: str, dataset: str, seeds: list[int], scores: dict, **plan) -> Path:
+def _seed_run(
+    root: Path,
+    name: str,
+    dataset: str,
+    seeds: list[int],
+    scores: dict,
+    methods: tuple[str, ...] = ("rvs", "superb"),
+    config=None,
+    **plan,
+) -> Path:
     """A finished run directory as `superb run` leaves it: config.json and results.json."""
     from superb.pipeline.config import get_preset
     from superb.pipeline.plan import RunPlan
@@ -248,8 +257,8 @@ def _seed_run(root: Path, name: str, dataset: str, seeds: list[int], scores: dic
 
     run_dir = root / name
     run_dir.mkdir()
-    run_plan = RunPlan(dataset=dataset, methods=("rvs", "superb"), iterations=(1,), **plan)
-    save_run_config(run_dir, replace(run_plan, seeds=tuple(seeds)), get_preset("quick"))
+    run_plan = RunPlan(dataset=dataset, methods=methods, iterations=(1,), **plan)
+    save_run_config(run_dir, replace(run_plan, seeds=tuple(seeds)), config or get_preset("quick"))
     results = {**result(dataset, scores, seeds), "wall_seconds": 60.0}
     (run_dir / "results.json").write_text(json.dumps(results))
     return run_dir
@@ -281,8 +290,45 @@ def test_report_pool_refuses_runs_with_other_settings_or_the_same_seed(tmp_path:
     with pytest.raises(SuperbError, match=r"b/config.json: field 'plan.eval_episodes': differs"):
         pool_seed_runs([a, wider])
     again = _seed_run(tmp_path, "c", "maze", [0], {"rvs": [30.0]})
-    with pytest.raises(SuperbError, match=r"training seed 0 is in .*a too"):
+    with pytest.raises(SuperbError, match=r"column 'RvS' of these seeds is in .*a too"):
         pool_seed_runs([a, again])
+    overlapping = _seed_run(tmp_path, "e", "maze", [0, 1], {"rvs": [30.0, 40.0]})
+    with pytest.raises(SuperbError, match=r"training seed 0 is in .*a too"):
+        pool_seed_runs([a, overlapping])
     other_data = _seed_run(tmp_path, "d", "maze", [0], {"rvs": [30.0]}, data_seed=1)
     (pooled,) = pool_seed_runs([a, other_data])  # another dataset seed is another run
     assert len(pooled["seeds"]) == 2
+
+
+def test_report_pool_joins_columns_run_as_separate_jobs_on_the_same_seeds(
+    tmp_path: Path,
+) -> None:
+    """Baselines run later on the seeds of a finished table join its rows: seed 0 and 1 each
+    have an RvS/SB(1) run and a CQL run. The CQL section is compared between the CQL runs
+    only (the first runs do not read it), and a CQL run with other CQL settings is refused."""
+    import dataclasses
+
+    from superb.pipeline.config import get_preset
+    from superb.pipeline.report import pool_seed_runs
+
+    runs = [
+        _seed_run(tmp_path, "a0", "maze", [0], {"rvs": [10.0], "sb1": [40.0]}),
+        _seed_run(tmp_path, "a1", "maze", [1], {"rvs": [20.0], "sb1": [70.0]}),
+        _seed_run(tmp_path, "c0", "maze", [0], {"cql": [55.0]}, methods=("cql",)),
+        _seed_run(tmp_path, "c1", "maze", [1], {"cql": [65.0]}, methods=("cql",)),
+    ]
+    (pooled,) = pool_seed_runs(runs)
+    assert pooled["columns"] == ["rvs", "sb1", "cql"] and len(pooled["seeds"]) == 2
+    scores = {
+        c: sorted(r["last"]["score"] for r in pooled["records"][c]) for c in pooled["columns"]
+    }
+    assert scores == {"rvs": [10.0, 20.0], "sb1": [40.0, 70.0], "cql": [55.0, 65.0]}
+    quick = get_preset("quick")
+    other_cql = dataclasses.replace(quick, cql=dataclasses.replace(quick.cql, steps=7))
+    c2 = _seed_run(tmp_path, "c2", "maze", [2], {"cql": [1.0]}, methods=("cql",), config=other_cql)
+    with pytest.raises(SuperbError, match=r"c2/config.json: field 'config.cql.steps': differs"):
+        pool_seed_runs([*runs, c2])
+    # a run without a cql column does not read the section: another CQL default is no difference
+    a2 = _seed_run(tmp_path, "a2", "maze", [2], {"rvs": [30.0], "sb1": [90.0]}, config=other_cql)
+    (pooled,) = pool_seed_runs([*runs, a2])
+    assert pooled["columns"] == ["rvs", "sb1"]  # seed 2 has no CQL: the common columns

@@ -788,7 +788,7 @@ def report(
         typer.Option(
             "--pool",
             help="One row per dataset: pool runs that differ only in their seeds (seeds run "
-            "as separate jobs).",
+            "as separate jobs) and columns (columns run as separate jobs on the same seeds).",
         ),
     ] = False,
 ) -> None:

@@ -483,42 +483,79 @@ def plot_all(run_dirs: list[Path], out_dir: Path, stats: Aggregate | None = None
 
 def pool_seed_runs(run_dirs: list[Path]) -> list[dict[str, Any]]:
     """The runs' results with the runs of one dataset pooled into one (``superb report
-    --pool``): seeds run as separate jobs become one Table-1 row. Pooled runs must have
-    been started with the same settings, differing only in their training and dataset seeds,
-    and no (dataset seed, training seed) may appear twice."""
-    from dataclasses import asdict
-
-    from superb.pipeline.config import config_to_dict
-    from superb.pipeline.rundir import load_run_config
+    --pool``): seeds run as separate jobs become one Table-1 row, and columns run as separate
+    jobs on the same seeds (baselines added later) join the same row. Pooled runs must have
+    been started with the same settings, differing only in their seeds and columns (a config
+    section that only some columns read is compared between the runs that have such a
+    column); no (dataset seed, training seed) may have a column twice."""
+    from superb.pipeline.rundir import load_run_config, run_settings
 
     groups: dict[str, list[tuple[Path, dict[str, Any], dict[str, Any]]]] = {}
     for run_dir in map(Path, run_dirs):
         result = load_results(run_dir)
-        plan, config = load_run_config(run_dir)
-        settings = {"plan": asdict(plan), "config": config_to_dict(config)}
+        settings = run_settings(*load_run_config(run_dir))
         groups.setdefault(result["dataset"], []).append((run_dir, result, settings))
     pooled = []
     for dataset, runs in groups.items():
-        first_dir, _, first = runs[0]
-        seen: dict[tuple[int, int], Path] = {}
-        for run_dir, _, settings in runs:
-            where = _first_difference(first, settings, ignore={"seeds", "data_seed"})
-            if where is not None:
-                raise SuperbError(
-                    f"{run_dir / 'config.json'}: field '{where}': differs from "
-                    f"{first_dir / 'config.json'}; --pool joins runs that differ only in "
-                    "their seeds"
-                )
-            data_seed = settings["plan"]["data_seed"]
-            for seed in settings["plan"]["seeds"]:
-                if (other := seen.setdefault((data_seed, seed), run_dir)) != run_dir:
+        for i, (run_dir, _, settings) in enumerate(runs):
+            for earlier_dir, _, earlier in runs[:i]:
+                if (where := _settings_difference(earlier, settings)) is not None:
                     raise SuperbError(
-                        f"{run_dir}: dataset seed {data_seed}, training seed {seed} is in "
-                        f"{other} too; --pool counts each seed once"
+                        f"{run_dir / 'config.json'}: field '{where}': differs from "
+                        f"{earlier_dir / 'config.json'}; --pool joins runs that differ only "
+                        "in their seeds and columns"
                     )
-        results = [result for _, result, _ in runs]
+        by_seeds: dict[tuple[int, tuple[int, ...]], list[tuple[Path, dict[str, Any]]]] = {}
+        for run_dir, result, settings in runs:
+            plan = settings["plan"]
+            key = (plan["data_seed"], tuple(plan["seeds"]))
+            by_seeds.setdefault(key, []).append((run_dir, result))
+        seen: dict[tuple[int, int], Path] = {}
+        for (data_seed, seeds), same in by_seeds.items():
+            for seed in seeds:
+                if (other := seen.setdefault((data_seed, seed), same[0][0])) != same[0][0]:
+                    raise SuperbError(
+                        f"{same[0][0]}: dataset seed {data_seed}, training seed {seed} is in "
+                        f"{other} too, with other seeds beside it; --pool counts each seed once"
+                    )
+        results = [_join_columns(same) for same in by_seeds.values()]
         pooled.append(results[0] if len(results) == 1 else pool_runs(results, dataset))
     return pooled
+
+
+def _settings_difference(a: dict[str, Any], b: dict[str, Any]) -> str | None:
+    """Where two runs' :func:`run_settings` differ beyond their seeds and columns: config
+    sections only one of them uses are not compared."""
+    shared = set(a["config"]) & set(b["config"])
+    return _first_difference(
+        {"plan": a["plan"], "config": {k: a["config"][k] for k in shared}},
+        {"plan": b["plan"], "config": {k: b["config"][k] for k in shared}},
+        ignore={"seeds", "data_seed", "methods"},
+    )
+
+
+def _join_columns(runs: list[tuple[Path, dict[str, Any]]]) -> dict[str, Any]:
+    """Runs of the same data and seeds as one result with the columns of all of them; a
+    column in two of them is refused (which one is the row's?)."""
+    if len(runs) == 1:
+        return runs[0][1]
+    owner: dict[str, Path] = {}
+    records: dict[str, Any] = {}
+    for run_dir, result in runs:
+        for column in result["columns"]:
+            if (other := owner.setdefault(column, run_dir)) != run_dir:
+                raise SuperbError(
+                    f"{run_dir}: column '{_column_name(column)}' of these seeds is in {other} "
+                    "too; --pool counts each seed's column once"
+                )
+            records[column] = result["records"][column]
+    first = runs[0][1]
+    return {
+        **first,
+        "columns": sorted(records, key=lambda key: Column.parse(key).order),
+        "records": records,
+        "wall_seconds": sum(result["wall_seconds"] for _, result in runs),
+    }
 
 
 def _first_difference(a: Any, b: Any, ignore: set[str], prefix: str = "") -> str | None:

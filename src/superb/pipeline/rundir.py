@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from dataclasses import asdict
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 from superb.common.atomic import write_text
 from superb.common.jsonio import read_json
@@ -27,6 +28,7 @@ __all__ = [
     "lock_holder",
     "new_run_dir",
     "run_lock",
+    "run_settings",
     "save_run_config",
 ]
 
@@ -64,11 +66,10 @@ def _digest(payload: dict[str, object]) -> str:
 _COLUMN_SECTIONS = {"iql": ("iql",), "dt": ("dt", "dtsb"), "cql": ("cql",)}
 
 
-def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
-    """SHA-256 of the resolved plan and config as ``config.json`` holds them (canonical JSON
-    of the config read back, so that e.g. an int in a float field digests as its float), of
-    the sections the run's columns use: two runs with equal digests compute the same thing.
-    (The file's own integrity digest, :func:`save_run_config`, covers every field.)"""
+def run_settings(plan: RunPlan, config: SuperbConfig) -> dict[str, Any]:
+    """The plan and the config sections the run's columns use, as ``config.json`` holds them
+    (canonical JSON of the config read back, so that e.g. an int in a float field compares
+    as its float): what the run's results depend on."""
     from superb.pipeline.columns import expand_methods
 
     payload = _payload(plan, config_from_dict(config_to_dict(config)))
@@ -78,7 +79,13 @@ def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
     for section, used_by in _COLUMN_SECTIONS.items():
         if not kinds & set(used_by):
             sections.pop(section)
-    return _digest(payload)
+    return payload
+
+
+def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
+    """SHA-256 of :func:`run_settings`: two runs with equal digests compute the same thing.
+    (The file's own integrity digest, :func:`save_run_config`, covers every field.)"""
+    return _digest(run_settings(plan, config))
 
 
 def save_run_config(run_dir: Path, plan: RunPlan, config: SuperbConfig) -> None:
