@@ -155,6 +155,7 @@ ROOT = Path(__file__).resolve().parents[1]
     [
         ("antmaze", 2 * 2 + 1 + 2),
         ("antmaze-table1", 3 * 3),
+        ("antmaze-baselines", 3),
         ("pointmaze-table1", 3),
         ("heldout", 9 * 3 * 3),
         ("iterations", 10 * 3 + 10 * 1),
@@ -499,3 +500,22 @@ def test_a_trial_without_a_column_does_not_depend_on_that_columns_settings(
 
     monkeypatch.setattr(config_module, "cql_preset", changed)
     assert (trial_status(trial), trial_status(with_cql)) == ("partial", "edited")
+
+
+def test_the_antmaze_baselines_are_the_tables_seeds_other_columns(tmp_path: Path) -> None:
+    """experiments/antmaze-baselines.toml's trials pool with antmaze-table1.toml's of the same
+    seed (`superb report --pool`): the settings differ in their columns only."""
+    from superb.pipeline.job import make_job
+    from superb.pipeline.report import _settings_difference
+    from superb.pipeline.rundir import run_settings
+    from superb.pipeline.sweep_spec import load_spec
+
+    table = load_spec(ROOT / "experiments" / "antmaze-table1.toml", tmp_path / "t").trials
+    extra = load_spec(ROOT / "experiments" / "antmaze-baselines.toml", tmp_path / "b").trials
+    for trial in extra:
+        (same,) = [
+            t for t in table if (t.options.dataset, t.seed) == (trial.options.dataset, trial.seed)
+        ]
+        settings = [run_settings(*make_job(t.options)) for t in (same, trial)]
+        assert _settings_difference(*settings) is None
+        assert not set(settings[0]["plan"]["methods"]) & set(settings[1]["plan"]["methods"])
