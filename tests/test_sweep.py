@@ -156,6 +156,8 @@ ROOT = Path(__file__).resolve().parents[1]
         ("antmaze", 2 * 2 + 1 + 2),
         ("antmaze-table1", 3 * 3),
         ("antmaze-baselines", 3),
+        ("gym-table1", 4 * 3),
+        ("gym-baselines", 3),
         ("pointmaze-table1", 3),
         ("heldout", 9 * 3 * 3),
         ("iterations", 10 * 3 + 10 * 1),
@@ -502,16 +504,17 @@ def test_a_trial_without_a_column_does_not_depend_on_that_columns_settings(
     assert (trial_status(trial), trial_status(with_cql)) == ("partial", "edited")
 
 
-def test_the_antmaze_baselines_are_the_tables_seeds_other_columns(tmp_path: Path) -> None:
-    """experiments/antmaze-baselines.toml's trials pool with antmaze-table1.toml's of the same
-    seed (`superb report --pool`): the settings differ in their columns only."""
+@pytest.mark.parametrize("family", ["antmaze", "gym"])
+def test_the_baselines_are_the_tables_seeds_other_columns(tmp_path: Path, family: str) -> None:
+    """experiments/<family>-baselines.toml's trials pool with <family>-table1.toml's of the
+    same dataset and seed (`superb report --pool`): the settings differ in their columns only."""
     from superb.pipeline.job import make_job
     from superb.pipeline.report import _settings_difference
     from superb.pipeline.rundir import run_settings
     from superb.pipeline.sweep_spec import load_spec
 
-    table = load_spec(ROOT / "experiments" / "antmaze-table1.toml", tmp_path / "t").trials
-    extra = load_spec(ROOT / "experiments" / "antmaze-baselines.toml", tmp_path / "b").trials
+    table = load_spec(ROOT / "experiments" / f"{family}-table1.toml", tmp_path / "t").trials
+    extra = load_spec(ROOT / "experiments" / f"{family}-baselines.toml", tmp_path / "b").trials
     for trial in extra:
         (same,) = [
             t for t in table if (t.options.dataset, t.seed) == (trial.options.dataset, trial.seed)
