@@ -145,6 +145,20 @@ def test_quick_gym_is_paper_gym_semantics_at_quick_sizes() -> None:
     assert ours.iql.temperature == paper.iql.temperature == 3.0
     assert ours.iql.discount == 0.99 and ours.iql.steps == quick.iql.steps
     assert ours.evaluation.actions == "mean"
+    # CORL's Gym CQL (alpha 10, no Lagrange, one-sample backup, normalised observations, no
+    # floor on the penalty) at quick's sizes, not the AntMaze one
+    gym_cql = paper.cql
+    assert (gym_cql.cql_alpha, gym_cql.lagrange, gym_cql.backup) == (10.0, False, "single")
+    for field in (
+        "cql_alpha",
+        "lagrange",
+        "backup",
+        "normalize_observations",
+        "actor_learning_rate",
+    ):
+        assert getattr(ours.cql, field) == getattr(gym_cql, field), field
+    assert ours.cql.penalty_clip_min is None and ours.cql.normalize_observations
+    assert (ours.cql.critic_hidden, ours.cql.steps) == (quick.cql.critic_hidden, quick.cql.steps)
     from superb.pipeline.job import default_size
 
     assert default_size("hopper-medium", "quick-gym") == 200_000

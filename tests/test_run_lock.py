@@ -159,3 +159,15 @@ def test_resume_of_a_running_run_exits_with_one_line_at_once(tmp_path, other_pro
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f"pid {other_process.pid}" in lines[0], result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_a_trial_whose_config_was_edited_is_a_failed_row_not_a_crash(tmp_path) -> None:
+    """The status check is inside the trial's error handling: under Ray an exception there
+    would lose the message (the worker's failure is all Tune reports)."""
+    from superb.pipeline.sweep import execute_trial
+
+    trial = trial_of_an_older_run(tmp_path)
+    config = trial.run_dir / "config.json"
+    config.write_text(config.read_text().replace('"top_k": 5', '"top_k": 3'))
+    row = execute_trial(trial)
+    assert row is not None and "field 'digest'" in row["error"]

@@ -319,6 +319,12 @@ def test_report_pool_joins_columns_run_as_separate_jobs_on_the_same_seeds(
     ]
     (pooled,) = pool_seed_runs(runs)
     assert pooled["columns"] == ["rvs", "sb1", "cql"] and len(pooled["seeds"]) == 2
+    # one seed: the joined run is the row, with the label statistics of the run that has them
+    stats_file = runs[0] / "results.json"
+    with_stats = {**json.loads(stats_file.read_text()), "label_statistics": {"0": {"n": 1}}}
+    stats_file.write_text(json.dumps(with_stats))
+    (one,) = pool_seed_runs([runs[2], runs[0]])  # the CQL run first
+    assert one["columns"] == ["rvs", "sb1", "cql"] and one["label_statistics"] == {"0": {"n": 1}}
     scores = {
         c: sorted(r["last"]["score"] for r in pooled["records"][c]) for c in pooled["columns"]
     }

@@ -46,13 +46,14 @@ rewards (:func:`antmaze_rewards`); Gym locomotion rewards are used unscaled (COR
 
 Choices, with CORL's settings unless stated:
 
-- Networks: ReLU MLPs, biases zero, initialised as CORL's ``init_module_weights``: the
+- Networks: ReLU MLPs, initialised as CORL's ``init_module_weights``: the
   critics' hidden kernels orthogonal at scale ``sqrt(2)`` and their output layer orthogonal
   at ``1e-2`` (``orthogonal_init=True``); the actor's hidden kernels PyTorch's ``nn.Linear``
   default (uniform ``+-1/sqrt(fan_in)``; CORL never passes the flag to its actor) and its
-  output layer Xavier-uniform at gain ``1e-2``. Actor ``3 x 256``; critics ``5 x 256`` for
-  AntMaze and ``3 x 256`` for Gym (CORL builds its second AntMaze critic at 3 x 256, an
-  oversight not copied).
+  output layer Xavier-uniform at gain ``1e-2``; every bias zero (CORL's actor keeps
+  PyTorch's uniform hidden biases, a difference left here). Actor ``3 x 256``; critics
+  ``5 x 256`` for AntMaze and ``3 x 256`` for Gym (CORL builds its second AntMaze critic at
+  3 x 256, an oversight not copied).
 - Actor head: the network outputs ``(mu, raw)``; ``log sigma`` is
   ``bounded_log_std(raw + log_std_offset, log_std_min, log_std_max)`` with offset -1 and
   bounds ``[-20, 2]`` (CORL's clamp, applied here by the project's soft bound). CORL's
@@ -149,7 +150,7 @@ __all__ = [
 ]
 
 CHECKPOINT_KIND = "superb-cql-v1"
-PRESETS: tuple[str, ...] = ("paper", "paper-locomotion", "quick")
+PRESETS: tuple[str, ...] = ("paper", "paper-locomotion", "quick", "quick-locomotion")
 BACKUPS: tuple[str, ...] = ("single", "max")
 ALPHA_PRIME_MAX = 1e6  # clip of the Lagrange multiplier exp(log_alpha')
 INIT_LOG_ALPHA_PRIME = 1.0  # CORL's Scalar(1.0): alpha' starts at e
@@ -178,7 +179,9 @@ _ACTION_SLACK = 1e-4  # dataset actions may exceed [-1, 1] by this much (float r
 
 @dataclass(frozen=True)
 class CQLConfig:
-    """Hyperparameters of CQL (defaults: CORL's AntMaze settings, 1M updates)."""
+    """Hyperparameters of CQL (defaults: CORL's AntMaze settings, 1M updates, but no penalty
+    floor: a new field's default is the behaviour runs made before it had; the presets set
+    CORL's)."""
 
     actor_hidden: tuple[int, ...] = (256, 256, 256)
     critic_hidden: tuple[int, ...] = (256, 256, 256, 256, 256)  # Gym: 3 x 256
@@ -202,8 +205,9 @@ class CQLConfig:
     log_std_offset: float = -1.0  # added to the raw log-std output before the bound
     normalize_observations: bool = False  # CORL's AntMaze normalize=false (Gym: true)
     # each state's penalty term (logsumexp - Q at the data) clipped below at this before the
-    # mean (CORL's AntMaze cql_clip_diff_min = -200); None: no clip (CORL's Gym)
-    penalty_clip_min: float | None = -200.0
+    # mean (CORL's AntMaze cql_clip_diff_min = -200, set by the presets); None: no clip (CORL's
+    # Gym, and runs made before the field existed)
+    penalty_clip_min: float | None = None
     chunk_steps: int = 5000  # updates per jitted lax.scan
 
     def __post_init__(self) -> None:
@@ -266,9 +270,11 @@ def cql_preset(name: str) -> CQLConfig:
       the quick update costs 3.5 GFLOP, 10 updates/s there (``benchmarks/cql_throughput.py
       --preset quick``), so its 50k updates take 40-80 min on 2 cores. Not tuned on any task:
       a CPU-size stand-in; the paper presets are for GPUs.
+    - ``"quick-locomotion"``: ``paper-locomotion`` at ``quick``'s sizes (the ``quick-gym``
+      run preset's CQL).
     """
     if name == "paper":
-        return CQLConfig()
+        return CQLConfig(penalty_clip_min=-200.0)
     if name == "paper-locomotion":
         return CQLConfig(
             critic_hidden=(256, 256, 256),
@@ -279,8 +285,10 @@ def cql_preset(name: str) -> CQLConfig:
             normalize_observations=True,
             penalty_clip_min=None,
         )
-    if name == "quick":
-        return CQLConfig(
+    if name in ("quick", "quick-locomotion"):
+        base = cql_preset("paper" if name == "quick" else "paper-locomotion")
+        return dataclasses.replace(
+            base,
             actor_hidden=(256, 256),
             critic_hidden=(256, 256),
             cql_n_actions=4,

@@ -273,8 +273,9 @@ def _quick_gym() -> SuperbConfig:
     return-to-go), no clipping (gamma 1 has no finite feasible range), ensemble min for
     proposals and targets (the paper's Gym choice: pessimism where the data is dense and the
     danger is overestimation), mean actions at evaluation (the RvS code's practice on Gym),
-    and IQL's locomotion settings at 200k updates (discount 0.99, rewards scaled by the
-    trajectory-return range as IQL's code)."""
+    IQL's locomotion settings at 200k updates (discount 0.99, rewards scaled by the
+    trajectory-return range as IQL's code) and CQL's at quick's sizes (until 2026-12-18 the
+    AntMaze CQL)."""
     quick = _quick()
     return replace(
         quick,
@@ -288,6 +289,7 @@ def _quick_gym() -> SuperbConfig:
         # 2.2 / 21.9 / 36.5 after 10 / 50 / 200 epochs (quick's 10 are ~1k updates)
         policy=replace(quick.policy, epochs=200),
         dt=replace(dt_preset("quick"), reward_scale=1e-3),
+        cql=cql_preset("quick-locomotion"),  # CORL's Gym CQL at quick's sizes
         evaluation=EvaluationConfig(actions="mean"),
     )
 

@@ -508,7 +508,7 @@ def pool_seed_runs(run_dirs: list[Path]) -> list[dict[str, Any]]:
         by_seeds: dict[tuple[int, tuple[int, ...]], list[tuple[Path, dict[str, Any]]]] = {}
         for run_dir, result, settings in runs:
             plan = settings["plan"]
-            key = (plan["data_seed"], tuple(plan["seeds"]))
+            key = (plan["data_seed"], tuple(sorted(plan["seeds"])))
             by_seeds.setdefault(key, []).append((run_dir, result))
         seen: dict[tuple[int, int], Path] = {}
         for (data_seed, seeds), same in by_seeds.items():
@@ -549,12 +549,18 @@ def _join_columns(runs: list[tuple[Path, dict[str, Any]]]) -> dict[str, Any]:
                     "too; --pool counts each seed's column once"
                 )
             records[column] = result["records"][column]
-    first = runs[0][1]
+    results = [result for _, result in runs]
+    # the SUPERB labels' statistics and SB(auto)'s choices: from the run that has them
+    extras = {
+        key: next((r[key] for r in results if r.get(key)), results[0].get(key, {}))
+        for key in ("label_statistics", "auto_iterations")
+    }
     return {
-        **first,
+        **results[0],
+        **extras,
         "columns": sorted(records, key=lambda key: Column.parse(key).order),
         "records": records,
-        "wall_seconds": sum(result["wall_seconds"] for _, result in runs),
+        "wall_seconds": sum(result["wall_seconds"] for result in results),
     }
 
 

@@ -93,14 +93,15 @@ def execute_trial(trial: Trial, progress: bool = False) -> Row | None:
     """Run (or resume, or just read) one trial in this process; its summary row. A failure
     is a row with ``error`` (the message; the traceback goes to ``RUN_DIR/error.txt``). None
     when another process runs the trial (it holds the run's lock, found before starting or
-    when taking the lock): that is no failure of this sweep's, and the other gives its row."""
+    when taking the lock): that is no failure of this sweep's, and the trial's row comes
+    from whoever finishes it (a sweep of the same ``--out``, or the next one)."""
     from superb.pipeline.rundir import RunLocked
 
     start = time.perf_counter()
-    if trial_status(trial) == "running":
-        log.info("%s: running in another process, left to it", trial.key)
-        return None
     try:
+        if trial_status(trial) == "running":
+            log.info("%s: running in another process, left to it", trial.key)
+            return None
         results = _results(trial, progress)
     except RunLocked:
         log.info("%s: started by another process just now, left to it", trial.key)
@@ -359,14 +360,18 @@ def run_ray(
     for trial in trials:  # rows the callbacks did not bring here (Ray Client)
         if trial.key in reported:
             continue
-        status = trial_status(trial)
-        if status == "running":  # another process's trial
-            continue
-        on_done(
-            trial_row(trial, load_results(trial.run_dir))
-            if status == "done"
-            else {**_identity(trial), "error": "did not finish", "seconds": 0.0}
-        )
+        try:
+            status = trial_status(trial)
+            if status == "running":  # another process's trial
+                continue
+            row = (
+                trial_row(trial, load_results(trial.run_dir))
+                if status == "done"
+                else {**_identity(trial), "error": "did not finish", "seconds": 0.0}
+            )
+        except SuperbError as error:  # e.g. its config.json edited meanwhile
+            row = {**_identity(trial), "error": str(error), "seconds": 0.0}
+        on_done(row)
     return concurrent
 
 
