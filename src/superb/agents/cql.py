@@ -263,8 +263,8 @@ def cql_preset(name: str) -> CQLConfig:
     - ``"quick"``: CPU-sized: actor and twin critics 2 x 256, 4 samples per source for the
       penalty and 4 for the max backup, 50_000 updates (chunks of 5000); otherwise as
       ``paper``, CORL's discount 0.99 included (until 2026-12-18 the run's label discount,
-      0.997 on mazes: the Lagrange gap 0.8 is in Q's units, which that discount made 3x
-      larger, so the same gap held Q 3x tighter to the data than CORL's). ``paper``'s
+      0.997 on mazes: the Lagrange gap 0.8 is in Q's units, and that discount makes Q's scale
+      about 3x CORL's, so the same gap was a relatively tighter constraint). ``paper``'s
       update costs about 29 GFLOP of matmuls (31 critic evaluations per transition through
       5 x 256 twin critics): 1.6 updates/s on the loaded 2-core machine, about 35 h for 200k;
       the quick update costs 3.5 GFLOP, 10 updates/s there (``benchmarks/cql_throughput.py
