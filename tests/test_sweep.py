@@ -156,7 +156,7 @@ ROOT = Path(__file__).resolve().parents[1]
         ("antmaze", 2 * 2 + 1 + 2),
         ("antmaze-table1", 3 * 3),
         ("antmaze-baselines", 3),
-        ("gym-table1", 4 * 3),
+        ("gym-table1", 6 * 3),
         ("gym-baselines", 3),
         ("pointmaze-table1", 3),
         ("heldout", 9 * 3 * 3),
