@@ -127,7 +127,7 @@ def test_a_trial_another_process_starts_between_the_check_and_the_lock_is_left_t
     trial = trial_of_an_older_run(tmp_path)
     assert sweep.trial_status(trial) == "partial"
 
-    def the_other_process_gets_there_first(trial, progress):
+    def the_other_process_gets_there_first(trial, status, progress):
         _write_lock(trial.run_dir, other_process.pid)
         with run_lock(trial.run_dir):
             raise AssertionError("entered a run another process holds")

@@ -512,10 +512,11 @@ def pool_seed_runs(run_dirs: list[Path]) -> list[dict[str, Any]]:
             by_seeds.setdefault(key, []).append((run_dir, result))
         seen: dict[tuple[int, int], Path] = {}
         for (data_seed, seeds), same in by_seeds.items():
+            first_dir = same[0][0]
             for seed in seeds:
-                if (other := seen.setdefault((data_seed, seed), same[0][0])) != same[0][0]:
+                if (other := seen.setdefault((data_seed, seed), first_dir)) != first_dir:
                     raise SuperbError(
-                        f"{same[0][0]}: dataset seed {data_seed}, training seed {seed} is in "
+                        f"{first_dir}: dataset seed {data_seed}, training seed {seed} is in "
                         f"{other} too, with other seeds beside it; --pool counts each seed once"
                     )
         results = [_join_columns(same) for same in by_seeds.values()]

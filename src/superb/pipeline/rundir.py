@@ -57,6 +57,12 @@ def _payload(plan: RunPlan, config: SuperbConfig) -> dict[str, object]:
     return {"plan": asdict(plan), "config": config_to_dict(config)}
 
 
+def _read_back_payload(plan: RunPlan, config: SuperbConfig) -> dict[str, object]:
+    """The payload of ``config`` as ``config.json`` holds it once read back (canonical: e.g.
+    an int in a float field becomes its float)."""
+    return _payload(plan, config_from_dict(config_to_dict(config)))
+
+
 def _digest(payload: dict[str, object]) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode("utf-8")).hexdigest()
 
@@ -68,11 +74,10 @@ _COLUMN_SECTIONS = {"iql": ("iql",), "dt": ("dt", "dtsb"), "cql": ("cql",)}
 
 def run_settings(plan: RunPlan, config: SuperbConfig) -> dict[str, Any]:
     """The plan and the config sections the run's columns use, as ``config.json`` holds them
-    (canonical JSON of the config read back, so that e.g. an int in a float field compares
-    as its float): what the run's results depend on."""
+    (:func:`_read_back_payload`): what the run's results depend on."""
     from superb.pipeline.columns import expand_methods
 
-    payload = _payload(plan, config_from_dict(config_to_dict(config)))
+    payload = _read_back_payload(plan, config)
     kinds = {c.kind for c in expand_methods(plan.methods, plan.iterations, plan.auto_iterations)}
     sections = payload["config"]
     assert isinstance(sections, dict)
@@ -91,7 +96,7 @@ def config_digest(plan: RunPlan, config: SuperbConfig) -> str:
 def save_run_config(run_dir: Path, plan: RunPlan, config: SuperbConfig) -> None:
     """Write ``config.json``: the plan, the config and their digest (what --resume checks).
     The config is written as it reads back, so the digest covers exactly the file's text."""
-    payload = _payload(plan, config_from_dict(config_to_dict(config)))
+    payload = _read_back_payload(plan, config)
     payload["digest"] = _digest(payload)
     write_text(run_dir / "config.json", json.dumps(payload, indent=1, sort_keys=True))
 
@@ -122,7 +127,7 @@ def load_run_config(run_dir: Path) -> tuple[RunPlan, SuperbConfig]:
         raise SuperbError(f"{path}: not a valid run config ({error})") from None
     stored = payload.get("digest")
     as_written = _digest({"plan": payload["plan"], "config": payload["config"]})
-    read_back = _digest(_payload(plan, config_from_dict(config_to_dict(config))))
+    read_back = _digest(_read_back_payload(plan, config))
     if stored not in (as_written, read_back):
         raise SuperbError(
             f"{path}: field 'digest': the config was changed after the run started (or has no "

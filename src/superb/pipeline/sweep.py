@@ -99,10 +99,10 @@ def execute_trial(trial: Trial, progress: bool = False) -> Row | None:
 
     start = time.perf_counter()
     try:
-        if trial_status(trial) == "running":
+        if (status := trial_status(trial)) == "running":
             log.info("%s: running in another process, left to it", trial.key)
             return None
-        results = _results(trial, progress)
+        results = _results(trial, status, progress)
     except RunLocked:
         log.info("%s: started by another process just now, left to it", trial.key)
         return None
@@ -117,12 +117,14 @@ def execute_trial(trial: Trial, progress: bool = False) -> Row | None:
     return trial_row(trial, results)
 
 
-def _results(trial: Trial, progress: bool) -> dict[str, Any]:
+def _results(trial: Trial, status: str, progress: bool) -> dict[str, Any]:
+    """The trial's results: read when ``status`` (its :func:`trial_status`) is done, else
+    run or resumed."""
     from superb.pipeline.job import make_job
     from superb.pipeline.report import load_results
     from superb.pipeline.run import prepare_inputs, run_experiment
 
-    if trial_status(trial) == "done":
+    if status == "done":
         return load_results(trial.run_dir)
     plan, config = make_job(trial.options)
     inputs = prepare_inputs(plan, config, progress=progress)
