@@ -23,7 +23,6 @@ from superb.agents.cql import (
     HISTORY_KEYS,
     CQLConfig,
     act,
-    antmaze_rewards,
     cql_penalty,
     cql_preset,
     create,
@@ -32,6 +31,7 @@ from superb.agents.cql import (
     read_cql_metadata,
     sample_actions,
     save_cql,
+    sparse_goal_rewards,
     td_target,
     train_cql,
     train_cql_on,
@@ -121,11 +121,12 @@ def test_td_target_with_masks_and_the_max_backup() -> None:
     )
 
 
-def test_antmaze_rewards_are_ten_r_minus_five() -> None:
+def test_sparse_goal_rewards_are_corls_scale_and_bias() -> None:
     raw = np.array([0.0, 1.0, 0.0, 1.0])
-    np.testing.assert_array_equal(antmaze_rewards(raw), [-5.0, 5.0, -5.0, 5.0])
+    np.testing.assert_array_equal(sparse_goal_rewards(raw), [-5.0, 5.0, -5.0, 5.0])  # AntMaze
+    np.testing.assert_array_equal(sparse_goal_rewards(raw, 1.0, -1.0), [-1.0, 0.0, -1.0, 0.0])
     with pytest.raises(SuperbError, match="0/1"):
-        antmaze_rewards(antmaze_rewards(raw))  # already transformed
+        sparse_goal_rewards(sparse_goal_rewards(raw))  # already transformed
 
 
 # ---------------------------------------------------------------------------- trained models
@@ -399,6 +400,19 @@ def test_presets() -> None:
     assert (paper.normalize_observations, paper.penalty_clip_min) == (False, -200.0)
     assert (quick.normalize_observations, quick.penalty_clip_min) == (False, -200.0)
     assert (gym.normalize_observations, gym.penalty_clip_min) == (True, None)
+    # CORL's configs/offline/cql/maze2d/*.yaml: as Gym's but Lagrange with gap 5
+    maze = cql_preset("paper-pointmaze")
+    assert (maze.lagrange, maze.target_action_gap, maze.cql_alpha) == (True, 5.0, 10.0)
+    assert (maze.backup, maze.cql_n_actions, maze.actor_learning_rate) == ("single", 10, 3e-5)
+    assert maze.critic_hidden == (256,) * 3 and maze.normalize_observations
+    assert maze.penalty_clip_min is None and (maze.reward_scale, maze.reward_bias) == (1, -1)
+    assert (paper.reward_scale, paper.reward_bias) == (10.0, -5.0)
+    for name, base in (("quick-pointmaze", maze), ("quick-locomotion", gym)):
+        sized = cql_preset(name)
+        assert sized == dataclasses.replace(
+            base, actor_hidden=quick.actor_hidden, critic_hidden=quick.critic_hidden,
+            cql_n_actions=4, backup_n_actions=4, steps=50_000, chunk_steps=5000,
+        )  # fmt: skip
     with pytest.raises(SuperbError, match="unknown cql preset"):
         cql_preset("fast")
 

@@ -515,14 +515,16 @@ def test_dt_and_rvsr_columns_train_on_their_labels(
     assert all(name in header for name in ("DT", "RvS-R", "DT-SB(1)"))
 
 
-def test_cql_column_trains_with_corl_antmaze_rewards(
+def test_cql_column_trains_with_corl_maze_settings(
     data_home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """CQL beside IQL: its own column and checkpoint, CORL's discount 0.99 (not the run's
-    label discount, 0.997 here), and CORL's sparse-task rewards 10 r - 5 (the point maze's
-    success - 1 rewards are r - 1)."""
+    label discount, 0.997 here) and, on a point maze, CORL's maze2d CQL (Lagrange gap 5, the
+    point maze's success - 1 rewards kept: r - 1 of the raw 0/1); AntMaze's preset turns the
+    same rewards into CORL's 10 r - 5."""
     from superb.agents.cql import load_cql
     from superb.envs import datasets
+    from superb.pipeline.config import get_preset
     from superb.pipeline.stages import cql_rewards
 
     runs = tmp_path / "runs"
@@ -536,15 +538,23 @@ def test_cql_column_trains_with_corl_antmaze_rewards(
     model = load_cql(run_dir / "seed-0" / "policy-cql.msgpack")
     assert results["gamma"] == 0.997 and model.config.discount == 0.99
     assert model.config.steps == 20
+    assert (model.config.target_action_gap, model.config.cql_alpha) == (5.0, 10.0)
     (record,) = results["records"]["cql"]
     assert record["last"]["episodes"] == 2
     data, _ = datasets.load(DATASET, size=2000)
     assert np.isin(data.rewards, (-1.0, 0.0)).all()  # success - 1
+    rewards = np.append(data.rewards, 0.0)  # a success too (this small set has none)
+
     # what cql_rewards reads of a stage's context
-    ctx = SimpleNamespace(spec=None, data=data, setup=SimpleNamespace(rewards=data.rewards))
-    np.testing.assert_allclose(cql_rewards(ctx), 10.0 * (data.rewards + 1.0) - 5.0)
-    dense = SimpleNamespace(spec=None, data=data, setup=SimpleNamespace(rewards=data.rewards / 2))
-    np.testing.assert_allclose(cql_rewards(dense), data.rewards / 2)  # not a sparse task
+    def context(rewards: np.ndarray, preset: str) -> SimpleNamespace:
+        setup = SimpleNamespace(rewards=rewards)
+        return SimpleNamespace(spec=None, data=data, setup=setup, config=get_preset(preset))
+
+    np.testing.assert_allclose(cql_rewards(context(rewards, "quick")), rewards)
+    ant = cql_rewards(context(rewards, "quick-antmaze"))
+    np.testing.assert_allclose(ant, np.where(rewards == 0.0, 5.0, -5.0))
+    dense = cql_rewards(context(rewards / 2, "quick-antmaze"))
+    np.testing.assert_allclose(dense, rewards / 2)  # not a sparse task
 
 
 class _Stopped(Exception):

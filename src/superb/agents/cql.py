@@ -42,7 +42,7 @@ come from the old actor, and the actor loss uses the old temperature.
 Masks. ``m = 0`` on terminal steps and ``m = 1`` elsewhere, *including timeouts*
 (:func:`train_cql_on` builds successors with :meth:`Trajectories.successor_observations`).
 Rewards are used as given: for AntMaze the caller applies CORL's ``10 r - 5`` to the raw 0/1
-rewards (:func:`antmaze_rewards`); Gym locomotion rewards are used unscaled (CORL).
+rewards (:func:`sparse_goal_rewards`); Gym locomotion rewards are used unscaled (CORL).
 
 Choices, with CORL's settings unless stated:
 
@@ -84,8 +84,10 @@ Choices, with CORL's settings unless stated:
 Presets (:func:`cql_preset`): ``"paper"`` is CORL's AntMaze configuration (Lagrange with gap
 0.8, ``cql_alpha`` 5, max-target backup, critics 5 x 256, actor lr 1e-4, 1M updates);
 ``"paper-locomotion"`` its Gym one (``cql_alpha`` 10, no Lagrange, single-sample backup,
-critics 3 x 256, actor lr 3e-5, observations normalised, no penalty clip); ``"quick"`` is
-``paper`` at CPU size (2 x 256 networks, 4 samples per source, 50k updates).
+critics 3 x 256, actor lr 3e-5, observations normalised, no penalty clip);
+``"paper-pointmaze"`` its maze2d one (as Gym's but Lagrange with gap 5, rewards ``r - 1``);
+``"quick"`` is ``paper`` at CPU size (2 x 256 networks, 4 samples per source, 50k updates),
+``"quick-locomotion"`` and ``"quick-pointmaze"`` the other two at that size.
 """
 
 from __future__ import annotations
@@ -133,7 +135,6 @@ __all__ = [
     "CQLModel",
     "TrainState",
     "act",
-    "antmaze_rewards",
     "cql_penalty",
     "cql_preset",
     "create",
@@ -142,6 +143,7 @@ __all__ = [
     "read_cql_metadata",
     "sample_actions",
     "save_cql",
+    "sparse_goal_rewards",
     "td_target",
     "train_cql",
     "train_cql_on",
@@ -150,7 +152,14 @@ __all__ = [
 ]
 
 CHECKPOINT_KIND = "superb-cql-v1"
-PRESETS: tuple[str, ...] = ("paper", "paper-locomotion", "quick", "quick-locomotion")
+PRESETS: tuple[str, ...] = (
+    "paper",
+    "paper-locomotion",
+    "paper-pointmaze",
+    "quick",
+    "quick-locomotion",
+    "quick-pointmaze",
+)
 BACKUPS: tuple[str, ...] = ("single", "max")
 ALPHA_PRIME_MAX = 1e6  # clip of the Lagrange multiplier exp(log_alpha')
 INIT_LOG_ALPHA_PRIME = 1.0  # CORL's Scalar(1.0): alpha' starts at e
@@ -208,6 +217,11 @@ class CQLConfig:
     # mean (CORL's AntMaze cql_clip_diff_min = -200, set by the presets); None: no clip (CORL's
     # Gym, and runs made before the field existed)
     penalty_clip_min: float | None = None
+    # sparse goal tasks' raw 0/1 rewards r become reward_scale * r + reward_bias (CORL's
+    # reward_scale / reward_bias: AntMaze 10 r - 5; maze2d 1 r + 0, see sparse_goal_rewards);
+    # dense rewards (Gym) are used as they are
+    reward_scale: float = 10.0
+    reward_bias: float = -5.0
     chunk_steps: int = 5000  # updates per jitted lax.scan
 
     def __post_init__(self) -> None:
@@ -233,6 +247,8 @@ class CQLConfig:
         _check_real("cql_alpha", self.cql_alpha, 0.0, math.inf)
         _check_real("target_action_gap", self.target_action_gap, -math.inf, math.inf)
         _check_real("log_std_offset", self.log_std_offset, -math.inf, math.inf)
+        _check_real("reward_scale", self.reward_scale, 0.0, math.inf, low_open=True)
+        _check_real("reward_bias", self.reward_bias, -math.inf, math.inf)
         for name in ("lagrange", "normalize_observations"):
             if not isinstance(getattr(self, name), bool):
                 raise SuperbError(f"cql {name} must be a bool, got {getattr(self, name)!r}")
@@ -257,7 +273,7 @@ def cql_preset(name: str) -> CQLConfig:
 
     - ``"paper"``: CORL's AntMaze settings (Lagrange, gap 0.8, ``cql_alpha`` 5, max-target
       backup over 10 actions, actor 3 x 256, critics 5 x 256, actor lr 1e-4, critic lr 3e-4,
-      batch 256, discount 0.99, 1M updates). Rewards: ``10 r - 5`` (:func:`antmaze_rewards`).
+      batch 256, discount 0.99, 1M updates). Rewards: ``10 r - 5`` (:func:`sparse_goal_rewards`).
     - ``"paper-locomotion"``: CORL's Gym settings (``cql_alpha`` 10, no Lagrange,
       single-sample backup, critics 3 x 256, actor lr 3e-5), otherwise as ``paper``.
     - ``"quick"``: CPU-sized: actor and twin critics 2 x 256, 4 samples per source for the
@@ -272,6 +288,16 @@ def cql_preset(name: str) -> CQLConfig:
       a CPU-size stand-in; the paper presets are for GPUs.
     - ``"quick-locomotion"``: ``paper-locomotion`` at ``quick``'s sizes (the ``quick-gym``
       run preset's CQL).
+    - ``"paper-pointmaze"``: CORL's maze2d settings, its CQL for 2-D point mazes (Lagrange
+      with gap 5, ``cql_alpha`` 10, single-sample backup, critics 3 x 256, actor lr 3e-5,
+      observations normalised, no penalty clip), with rewards ``r - 1`` (see
+      :func:`sparse_goal_rewards`). AntMaze's gap 0.8 cannot be met with 2-D actions: a
+      critic flat in the action already has a penalty of about ``log(n 2^A)``, 2.8 for
+      ``A = 2, n = 4`` against 7.6 for the ant's ``A = 8, n = 10``, and the policy's own
+      samples keep it above 2 (measured: 2.0-2.3 at 25k-35k updates), so ``alpha'`` rose
+      to 3.7e6 and the TD error grew from 22 to 690 on the point maze.
+    - ``"quick-pointmaze"``: ``paper-pointmaze`` at ``quick``'s sizes (the ``quick`` run
+      preset's CQL; ``quick-antmaze`` keeps ``quick``).
     """
     if name == "paper":
         return CQLConfig(penalty_clip_min=-200.0)
@@ -285,8 +311,20 @@ def cql_preset(name: str) -> CQLConfig:
             normalize_observations=True,
             penalty_clip_min=None,
         )
-    if name in ("quick", "quick-locomotion"):
-        base = cql_preset("paper" if name == "quick" else "paper-locomotion")
+    if name == "paper-pointmaze":
+        return CQLConfig(
+            critic_hidden=(256, 256, 256),
+            actor_learning_rate=3e-5,
+            cql_alpha=10.0,
+            target_action_gap=5.0,
+            backup="single",
+            normalize_observations=True,
+            penalty_clip_min=None,
+            reward_scale=1.0,
+            reward_bias=-1.0,
+        )
+    if name in ("quick", "quick-locomotion", "quick-pointmaze"):
+        base = cql_preset(name.replace("quick", "paper") if "-" in name else "paper")
         return dataclasses.replace(
             base,
             actor_hidden=(256, 256),
@@ -310,16 +348,23 @@ def with_run_discount(config: CQLConfig, label_gamma: float) -> CQLConfig:
     return dataclasses.replace(config, discount=label_gamma if label_gamma < 1.0 else 0.99)
 
 
-def antmaze_rewards(rewards: Any) -> np.ndarray:
-    """CORL's AntMaze reward transform ``10 r - 5`` of the raw D4RL 0/1 rewards (float64).
+def sparse_goal_rewards(rewards: Any, scale: float = 10.0, bias: float = -5.0) -> np.ndarray:
+    """``scale r + bias`` of a sparse goal task's raw 0/1 rewards (float64): CORL's
+    ``reward_scale`` and ``reward_bias``, ``10 r - 5`` for AntMaze (the defaults).
 
-    Rewards other than 0 and 1 are refused (they are not raw AntMaze rewards, e.g. already
+    The point-maze presets use ``r - 1``. CORL's maze2d CQL reads D4RL's maze2d rewards
+    unchanged: 1 on every step at the goal, no terminal, so ``Q = 100 gamma^k`` at ``k``
+    steps from it (gamma 0.99). The point mazes here end at the goal (OGBench's success
+    terminal), where ``r - 1`` gives ``Q = 100 gamma^k - 100``: the same values shifted by a
+    constant, to which the penalty and the Lagrange gap are blind.
+
+    Rewards other than 0 and 1 are refused (they are not raw sparse rewards, e.g. already
     transformed).
     """
     r = finite_float_array("rewards", rewards, 1)
     if not np.isin(r, (0.0, 1.0)).all():
-        raise SuperbError("antmaze rewards must be the raw 0/1 rewards")
-    return 10.0 * r - 5.0
+        raise SuperbError("sparse goal rewards must be the raw 0/1 rewards")
+    return scale * r + bias
 
 
 def _check_real(
@@ -705,12 +750,12 @@ def train_cql(
     """Train CQL on transitions ``(s, a, r, s', m)``.
 
     ``observations``/``next_observations`` (N, obs_dim), ``actions`` (N, act_dim) in [-1, 1],
-    ``rewards`` (N,) already transformed (AntMaze: :func:`antmaze_rewards`), ``masks`` (N,) 0
-    where the step is terminal (no bootstrap) and 1 elsewhere, timeouts included. Runs
-    ``config.steps`` updates in chunks of ``config.chunk_steps``; ``progress`` shows a tqdm
-    bar with the latest chunk's losses, and ``log(updates_done, chunk means of
-    HISTORY_KEYS)`` is called after every chunk. With ``checkpoint``, training state is saved
-    as it goes and a stopped run continues (:func:`superb.common.resumable.run_chunks`).
+    ``rewards`` (N,) already transformed (sparse goal tasks: :func:`sparse_goal_rewards`),
+    ``masks`` (N,) 0 where the step is terminal (no bootstrap) and 1 elsewhere, timeouts
+    included. Runs ``config.steps`` updates in chunks of ``config.chunk_steps``; ``progress``
+    shows a tqdm bar with the latest chunk's losses, and ``log(updates_done, chunk means of
+    HISTORY_KEYS)`` is called after every chunk. With ``checkpoint``, training state is saved as
+    it goes and a stopped run continues (:func:`superb.common.resumable.run_chunks`).
     """
     if not isinstance(config, CQLConfig):
         raise SuperbError(f"config must be a CQLConfig, got {type(config).__name__}")
@@ -788,7 +833,7 @@ def train_cql_on(
 
     Successors come from ``data.successor_observations()``; masks are ``~data.terminals``
     (timeouts bootstrap). ``rewards`` replaces ``data.rewards`` (e.g.
-    ``antmaze_rewards(data.rewards)``); they are used as given.
+    ``sparse_goal_rewards(data.rewards)``); they are used as given.
     """
     if not isinstance(data, Trajectories):
         raise SuperbError(f"data must be a Trajectories, got {type(data).__name__}")

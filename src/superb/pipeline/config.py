@@ -20,7 +20,8 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     transform and discount (0.997 for the point mazes); proposals average the top 2 of 20
     quantiles, targets are the top quantile + 20 clipped to the feasible returns, and every
     policy samples its actions (all measured in experiments/README.md). The IQL column runs
-    200k updates at the labels' discount (:func:`superb.agents.iql.iql_preset`).
+    200k updates at the labels' discount (:func:`superb.agents.iql.iql_preset`), the CQL
+    column CORL's maze2d settings at CPU size (``quick-pointmaze``).
 ``quick-gym``
     ``paper-gym``'s semantics (raw rewards, gamma 1, the paper's end rule, ensemble min, top 5)
     at ``quick``'s network sizes, policies trained 200 epochs, mean actions and IQL's
@@ -30,7 +31,7 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     ``quick`` for AntMaze on a CPU (issue 14): proposals from the top 5 quantiles (the
     paper's) and a 2 x 512 policy, chosen on ``antmaze-medium-stitch-singletask`` and one
     column of ``antmaze-medium-diverse`` (experiments/README.md); the datasets' own r - 1
-    rewards and gamma 0.997.
+    rewards and gamma 0.997; CORL's AntMaze CQL at CPU size (cql preset ``quick``).
 
 Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
 """
@@ -264,6 +265,9 @@ def _quick() -> SuperbConfig:
         # Sampled actions: SB(2) reaches the goal in 8 of 9 (data, training) seed pairs on the
         # medium stitch maze against 5 of 9 with mean actions (experiments/README.md).
         evaluation=EvaluationConfig(actions="sample"),
+        # CORL's maze2d CQL, its setting for 2-D point mazes (until 2026-12-18 the AntMaze
+        # one, whose Lagrange gap a 2-D action space cannot meet: see cql_preset)
+        cql=cql_preset("quick-pointmaze"),
     )
 
 
@@ -307,6 +311,7 @@ def _quick_antmaze() -> SuperbConfig:
         quick,
         augment=replace(quick.augment, top_k=5),
         policy=replace(quick.policy, hidden=(512, 512)),
+        cql=cql_preset("quick"),  # CORL's AntMaze CQL at quick's sizes
     )
 
 

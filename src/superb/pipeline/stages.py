@@ -541,15 +541,15 @@ def iql_rewards(ctx: Context) -> np.ndarray:
 
 
 def cql_rewards(ctx: Context) -> np.ndarray:
-    """The CQL column's rewards: CORL's AntMaze shaping ``10 r - 5`` of the raw 0/1 rewards
-    for sparse goal tasks (labels' rewards in {-1, 0}, i.e. r - 1), else the labels' own:
-    Gym rewards unscaled, as CORL's Gym CQL (``normalize_reward: false``), not IQL's
-    scaling."""
-    from superb.agents.cql import antmaze_rewards
+    """The CQL column's rewards: for sparse goal tasks (labels' rewards in {-1, 0}, i.e.
+    r - 1) the config's ``reward_scale r + reward_bias`` of the raw 0/1 rewards (CORL's
+    AntMaze 10 r - 5, the point mazes' r - 1), else the labels' own: Gym rewards unscaled,
+    as CORL's Gym CQL (``normalize_reward: false``), not IQL's scaling."""
+    from superb.agents.cql import sparse_goal_rewards
 
-    rewards = ctx.setup.rewards
+    rewards, config = ctx.setup.rewards, ctx.config.cql
     if np.isin(rewards, (-1.0, 0.0)).all():
-        return antmaze_rewards(rewards + 1.0)
+        return sparse_goal_rewards(rewards + 1.0, config.reward_scale, config.reward_bias)
     return rewards
 
 
