@@ -253,6 +253,8 @@ def _locomotion(g: dict[str, str], name: str) -> dict[str, Any]:
     }
 
 
+# the Gym names made here, in D4RL's order (random: a uniform policy; the rest: SAC's)
+GYM_TASKS = ("random", "medium", "medium-replay", "expert", "medium-expert")
 # medium-replay's size is at most this: the whole buffer up to the medium policy
 MEDIUM_REPLAY_ALL = 2_000_000
 
@@ -528,7 +530,8 @@ def dataset_names() -> list[str]:
             names += [f"antmaze-{maze}-{kind}", f"antmaze-{maze}-{kind}-singletask"]
     names += [f"antmaze-{task}" for task in D4RL_ANTMAZE_TASKS]
     names += [f"maze2d-{m}{d}" for m in ("umaze", "medium", "large") for d in ("", "-dense")]
-    names += [f"{e}-random" for e in ("hopper", "halfcheetah", "walker2d")]
+    for env in ("hopper", "halfcheetah", "walker2d"):
+        names += [f"{env}-{task}" for task in GYM_TASKS]
     return names
 
 
