@@ -165,8 +165,10 @@ def test_iql_column_scales_locomotion_rewards() -> None:
     ]
     np.testing.assert_allclose(iql_rewards(ctx), rewards * 1000.0 / (max(returns) - min(returns)))
     # CQL keeps Gym's rewards as they are (CORL's Gym CQL: normalize_reward false)
+    from superb.pipeline.config import get_preset
     from superb.pipeline.stages import cql_rewards
 
+    ctx.config = get_preset("quick-gym")
     np.testing.assert_array_equal(cql_rewards(ctx), data.rewards)
 
 
