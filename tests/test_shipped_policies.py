@@ -2,7 +2,8 @@
 manifests say: a fresh 10-episode D4RL score (sampled actions, as the data is collected, other
 starts) within 3 standard errors of the manifest's 20-episode figure (the error of the
 difference of the two means, from the manifest's own episode spread), and a medium policy is a
-medium one: well above random (0) and well below D4RL's expert (100)."""
+medium one: well above random (0) and well below D4RL's expert (100), and an expert one scores
+above its env's medium policy."""
 
 from __future__ import annotations
 
@@ -52,3 +53,6 @@ def test_shipped_policy_scores_what_its_manifest_says(path) -> None:
     if level == "medium":
         assert 20.0 < score < 85.0
         assert manifest["measured"]["score_sampled"] >= manifest["selection"]["medium_score"] - 15
+    medium = ASSETS / f"{env}-medium.json"
+    if level == "expert" and medium.exists():
+        assert score > json.loads(medium.read_text())["measured"]["score_sampled"] + 10
