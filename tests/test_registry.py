@@ -39,8 +39,12 @@ def test_resolve_names() -> None:
     assert registry.cache_path(made, 1000, 0).name == "antmaze-medium-diverse-n1000-s0.hdf5"
     with pytest.raises(SuperbError, match="unknown dataset 'pointmaze-tiny-stitch'"):
         registry.resolve("pointmaze-tiny-stitch")
-    for name in registry.dataset_names():
+    names = registry.dataset_names()
+    for name in names:
         assert registry.resolve(name).name == name
+    for env in ("hopper", "halfcheetah", "walker2d"):  # every D4RL Gym name made here
+        for task in ("random", "medium", "medium-replay", "expert", "medium-expert"):
+            assert f"{env}-{task}" in names
 
 
 def test_cache_is_reused(data_home: Path) -> None:

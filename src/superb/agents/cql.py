@@ -218,8 +218,8 @@ class CQLConfig:
     # Gym, and runs made before the field existed)
     penalty_clip_min: float | None = None
     # sparse goal tasks' raw 0/1 rewards r become reward_scale * r + reward_bias (CORL's
-    # reward_scale / reward_bias: AntMaze 10 r - 5; maze2d 1 r + 0, see sparse_goal_rewards);
-    # dense rewards (Gym) are used as they are
+    # names: AntMaze 10 r - 5; the point-maze presets r - 1, maze2d's Q-values up to a
+    # constant, see sparse_goal_rewards); dense rewards (Gym) are used as they are
     reward_scale: float = 10.0
     reward_bias: float = -5.0
     chunk_steps: int = 5000  # updates per jitted lax.scan
@@ -293,7 +293,7 @@ def cql_preset(name: str) -> CQLConfig:
       observations normalised, no penalty clip), with rewards ``r - 1`` (see
       :func:`sparse_goal_rewards`). AntMaze's gap 0.8 cannot be met with 2-D actions: a
       critic flat in the action already has a penalty of about ``log(n 2^A)``, 2.8 for
-      ``A = 2, n = 4`` against 7.6 for the ant's ``A = 8, n = 10``, and the policy's own
+      ``A = 2, n = 4`` against 7.8 for the ant's ``A = 8, n = 10``, and the policy's own
       samples keep it above 2 (measured: 2.0-2.3 at 25k-35k updates), so ``alpha'`` rose
       to 3.7e6 and the TD error grew from 22 to 690 on the point maze.
     - ``"quick-pointmaze"``: ``paper-pointmaze`` at ``quick``'s sizes (the ``quick`` run
@@ -324,7 +324,7 @@ def cql_preset(name: str) -> CQLConfig:
             reward_bias=-1.0,
         )
     if name in ("quick", "quick-locomotion", "quick-pointmaze"):
-        base = cql_preset(name.replace("quick", "paper") if "-" in name else "paper")
+        base = cql_preset(name.replace("quick", "paper", 1))  # the same form, paper-sized
         return dataclasses.replace(
             base,
             actor_hidden=(256, 256),
