@@ -105,6 +105,10 @@ def test_spec_expands_every_trial_with_each_settings_options(tmp_path: Path) -> 
         ({"datasets": ["x"], "resources": {"cpu": 0}}, "field 'resources.cpu': must be positive"),
         ({"datasets": ["x"], "resources": {"cpus": 1}}, "field 'resources.cpus': unknown"),
         ({"datasets": ["x"], "resources": {"pin_cores": 1}}, "'resources.pin_cores': must be true"),
+        (
+            {"datasets": ["x"], "resources": {"max_concurrent": 0}},
+            "'resources.max_concurrent': must be a positive integer, got 0",
+        ),
         ({"datasets": ["x"], "seeds": [1, -1]}, "field 'seeds': must be distinct integers"),
         ({"datasets": ["x"], "data_seeds": "5:2"}, "field 'data_seeds': '5:2' names no seed"),
         (
@@ -250,7 +254,9 @@ def test_ray_sweep_writes_a_run_directory_per_trial_equal_to_superb_run(
 def test_killed_ray_sweep_resumes_with_the_same_command(
     ray_sweep: tuple[Path, str], data_home: Path, tmp_path: Path
 ) -> None:
-    spec = write_spec(tmp_path)
+    # at most 2 trials at once, so that a kill after the first finishes leaves trials to do on
+    # a machine with 4 or more cores too (4 trials side by side finish within the same second)
+    spec = write_spec(tmp_path, TINY_SPEC + "[resources]\nmax_concurrent = 2\n")
     out = tmp_path / "out"
     env = {**os.environ, "SUPERB_DATA": str(data_home)}
     command = [sys.executable, "-m", "superb.pipeline.cli", "sweep", str(spec), "--quiet"]
@@ -450,6 +456,8 @@ def test_ray_resources_fit_the_machine_and_cpu_trials_keep_off_the_gpu(
     with pytest.raises(SuperbError, match="asks for 1 CPU and 1 GPU"):
         _concurrency(Resources(cpu=1, gpu=1), {"CPU": 2.0}, local=True)
     assert _concurrency(Resources(cpu=4), {"CPU": 2.0}, local=False) == 1  # a cluster may grow
+    assert _concurrency(Resources(max_concurrent=3), {"CPU": 16.0}, local=True) == 3
+    assert _concurrency(Resources(max_concurrent=3), {"CPU": 2.0}, local=True) == 2
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("SUPERB_DATA", "data")
     monkeypatch.delenv("JAX_PLATFORMS", raising=False)

@@ -267,8 +267,8 @@ def ray_env(resources: Resources) -> dict[str, str]:
 def _concurrency(
     resources: Resources, available: dict[str, float], local: bool, where: str = "the spec"
 ) -> int:
-    """Trials that fit at once; a local Ray that cannot fit one is refused (Tune would wait
-    for the resources forever, saying nothing)."""
+    """Trials that fit at once (at most ``max_concurrent``); a local Ray that cannot fit one
+    is refused (Tune would wait for the resources forever, saying nothing)."""
     fits = [available.get("CPU", 0.0) / resources.cpu]
     if resources.gpu > 0:
         fits.append(available.get("GPU", 0.0) / resources.gpu)
@@ -278,7 +278,8 @@ def _concurrency(
             f"{resources.gpu:g} GPU, this machine has {available.get('CPU', 0):g} CPU and "
             f"{available.get('GPU', 0):g} GPU"
         )
-    return max(1, int(min(fits)))
+    fit = max(1, int(min(fits)))
+    return fit if resources.max_concurrent is None else min(fit, resources.max_concurrent)
 
 
 def run_ray(
@@ -343,6 +344,7 @@ def run_ray(
             param_space=space,
             tune_config=tune.TuneConfig(
                 reuse_actors=True,  # a worker keeps its JAX (import, compiled functions)
+                max_concurrent_trials=resources.max_concurrent,
                 trial_name_creator=lambda t: f"trial-{t.trial_id}",
                 trial_dirname_creator=lambda t: f"trial-{t.trial_id}",
             ),

@@ -19,6 +19,7 @@ override any of them::
     cpu = 1
     gpu = 0
     pin_cores = false                  # true: each worker bound to cores of its own
+    max_concurrent = 2                 # optional: at most this many trials at once
     [settings.default]                 # the named settings (none: one setting, "default")
     [settings.min]
     set = ["augment.aggregate=min"]    # added to the spec's own set
@@ -68,11 +69,13 @@ TOP_KEYS = (*RUN_KEYS, "resources", "settings")
 @dataclass(frozen=True)
 class Resources:
     """What one trial asks of Ray. ``pin_cores``: bind each Ray worker to ``cpu`` cores of
-    its own (see :func:`superb.pipeline.sweep.pin_to_free_cores`)."""
+    its own (see :func:`superb.pipeline.sweep.pin_to_free_cores`); ``max_concurrent``: at
+    most this many trials at once (None: as many as the resources fit)."""
 
     cpu: float = 1.0
     gpu: float = 0.0
     pin_cores: bool = False
+    max_concurrent: int | None = None
 
 
 @dataclass(frozen=True)
@@ -188,11 +191,19 @@ def _refuse_unknown(fields: dict[str, Any], allowed: tuple[str, ...], where: str
 def _resources(fields: Any, where: str) -> Resources:
     if not isinstance(fields, dict):
         raise SuperbError(f"{where}: field 'resources': must be a table (cpu, gpu)")
-    _refuse_unknown(fields, ("cpu", "gpu", "pin_cores"), where, "resources.")
+    _refuse_unknown(fields, ("cpu", "gpu", "pin_cores", "max_concurrent"), where, "resources.")
     pin = fields.get("pin_cores", False)
     if not isinstance(pin, bool):
         raise SuperbError(f"{where}: field 'resources.pin_cores': must be true or false")
-    values: dict[str, Any] = {"pin_cores": pin}
+    at_once = fields.get("max_concurrent")
+    if at_once is not None and (
+        isinstance(at_once, bool) or not isinstance(at_once, int) or at_once < 1
+    ):
+        raise SuperbError(
+            f"{where}: field 'resources.max_concurrent': must be a positive integer, "
+            f"got {at_once!r}"
+        )
+    values: dict[str, Any] = {"pin_cores": pin, "max_concurrent": at_once}
     for key in ("cpu", "gpu"):
         value = fields.get(key, getattr(Resources(), key))
         if (
