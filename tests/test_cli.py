@@ -268,3 +268,23 @@ def test_a_run_written_by_an_older_version_still_loads(tmp_path: Path) -> None:
     (tmp_path / "config.json").write_text(json.dumps(edited))
     with pytest.raises(SuperbError, match="field 'digest'"):
         load_run_config(tmp_path)
+
+
+def test_data_list_gives_each_generated_set_the_size_a_run_makes(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A quick-gym run makes a Gym policy set at 200k, a quick run a point maze at 200k, the
+    paper presets the registry's size; a medium-replay set is its SAC run's whole buffer."""
+    code, out, err = run_cli(["data", "list"], capsys)
+    assert code == 0, err
+    sizes = {
+        cells[0]: cells[2]
+        for line in out.splitlines()
+        if line.startswith("| ")
+        and len(cells := [c.strip() for c in line.strip("|").split("|")]) == 4
+    }
+    assert sizes["hopper-medium"] == "200,000 (1,000,000)"
+    assert sizes["walker2d-medium-expert"] == "200,000 (2,000,000)"
+    assert sizes["pointmaze-large-stitch-singletask"] == "200,000 (1,000,000)"
+    assert sizes["antmaze-medium-diverse"] == "1,000,000"
+    assert sizes["halfcheetah-medium-replay"] == "the SAC run's buffer up to its medium policy"

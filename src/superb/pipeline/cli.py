@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -19,7 +19,7 @@ from superb.pipeline.job import (
     DEFAULT_PRESET,
     DEFAULT_SEEDS,
     DEMO_DATASET,
-    QUICK_POINTMAZE_SIZE,
+    default_size,
     parse_iterations,
     parse_seeds,
 )
@@ -310,10 +310,13 @@ def data_list() -> None:
             p.name
             for p in (registry.cache_dir() / "generated").glob(f"{spec.base_name or name}-n*")
         )
-        quick = QUICK_POINTMAZE_SIZE if spec.generator == "pointmaze" else spec.default_size
-        sizes = f"{quick:,}" + (f" ({spec.default_size:,})" if quick != spec.default_size else "")
         rows.append(
-            [name, spec.description, sizes, ", ".join(cached) if cached else "not generated"]
+            [
+                name,
+                spec.description,
+                _size_cell(spec),
+                ", ".join(cached) if cached else "not generated",
+            ]
         )
     typer.echo(
         markdown_table(
@@ -322,12 +325,27 @@ def data_list() -> None:
     )
     typer.echo(
         "\nDefault size: what `superb run` generates without --data-size under the quick "
-        "preset (in brackets under the paper presets, where they differ).\n"
+        "presets (quick for the point mazes, quick-gym for the Gym policy sets; in brackets "
+        "under the paper presets, where they differ).\n"
         f"Cache: {registry.cache_dir()} (set SUPERB_DATA to move it). Also readable: D4RL "
         "files as $SUPERB_DATA/d4rl/NAME.hdf5 or in D4RL's own folder ($D4RL_DATASET_DIR, "
         "default ~/.d4rl/datasets), OGBench files in ~/.ogbench/data, Minari ids "
         "under $MINARI_DATASETS_PATH, and any .hdf5/.npz path or Minari folder."
     )
+
+
+def _size_cell(spec: Any) -> str:
+    """A generated dataset's default sizes for `data list`: the quick presets' and, where it
+    differs, the paper presets' (a medium-replay set is its SAC run's buffer, whatever the
+    size: the size is only a cap)."""
+    if spec.generator == "gym_replay":
+        return "the SAC run's buffer up to its medium policy"
+    quick = (
+        default_size(spec.name, "quick")
+        or default_size(spec.name, "quick-gym")
+        or spec.default_size
+    )
+    return f"{quick:,}" + (f" ({spec.default_size:,})" if quick != spec.default_size else "")
 
 
 @data_app.command("make")
