@@ -199,6 +199,14 @@ def test_behaviour_run_finds_its_medium_policy_and_resumes_exactly(tmp_path, mon
     a, _ = load_checkpoint(tmp_path / "a" / "expert.msgpack")
     b, _ = load_checkpoint(tmp_path / "b" / "expert.msgpack")
     assert_same_leaves(a, b)
+    # a finished shorter run continued to more steps ends as the run asked for them at once
+    shorter = OnlinePlan(**{**plan.__dict__, "steps": 600})
+    train_behaviour(tmp_path / "c", "hopper", shorter, TINY, medium_score=0.5)
+    longer = train_behaviour(tmp_path / "c", "hopper", plan, TINY, medium_score=0.5)
+    c, _ = load_checkpoint(tmp_path / "c" / "expert.msgpack")
+    assert_same_leaves(a, c)
+    assert longer["medium"]["step"] == first["step"]
+    assert [r["step"] for r in read_log(tmp_path / "c") if r["kind"] == "eval"] == [300, 600, 900]
     # another env name in the same folder is refused
     from superb.errors import SuperbError
 

@@ -251,18 +251,22 @@ def test_shipped_ant_controller_follows_directions_and_stays_upright() -> None:
 
 
 def test_controller_run_refuses_to_continue_with_other_settings(tmp_path) -> None:
-    """A checkpoint continues only under the plan and SAC settings it was made with."""
+    """A checkpoint continues only under the plan and SAC settings it was made with, for at
+    least as many steps as it has done (more steps: test_behaviour checks the longer run)."""
     from superb.errors import SuperbError
     from superb.pipeline.controller import train_controller
     from superb.pipeline.online_sac import OnlinePlan
 
     plan = OnlinePlan(
-        steps=300, seed_steps=300, chunk=150, checkpoint_every=150, eval_every=300, eval_steps=2
+        steps=300, seed_steps=150, chunk=150, checkpoint_every=150, eval_every=300, eval_steps=2
     )
     config = SACConfig(hidden=(8,), batch_size=16)
     train_controller(tmp_path, plan, config, progress=False)
-    longer = OnlinePlan(**{**plan.__dict__, "steps": 600})
-    with pytest.raises(SuperbError, match=r"other settings \(plan\.steps\)"):
-        train_controller(tmp_path, longer, config, progress=False)
+    other_chunk = OnlinePlan(**{**plan.__dict__, "chunk": 75})
+    with pytest.raises(SuperbError, match=r"other settings \(plan\.chunk\)"):
+        train_controller(tmp_path, other_chunk, config, progress=False)
+    shorter = OnlinePlan(**{**plan.__dict__, "steps": 150})
+    with pytest.raises(SuperbError, match=r"at step 300, past the 150 steps asked for"):
+        train_controller(tmp_path, shorter, config, progress=False)
     with pytest.raises(SuperbError, match=r"other settings \(sac\.hidden\)"):
         train_controller(tmp_path, plan, SACConfig(hidden=(4,), batch_size=16), progress=False)

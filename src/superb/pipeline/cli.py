@@ -559,7 +559,9 @@ def data_train_behaviour(
             "$SUPERB_DATA/behaviour/ENV-seedS, where ENV-medium-replay reads it."
         ),
     ] = None,
-    steps: Annotated[int, typer.Option(help="Environment steps.")] = 1_000_000,
+    steps: Annotated[
+        int, typer.Option(help="Environment steps (a run continues with more than it began with).")
+    ] = 1_000_000,
     seed: Annotated[int, typer.Option(help="Seed of the SAC run.")] = 0,
     medium_score: Annotated[
         float | None,

@@ -22,7 +22,9 @@ Files in the output folder::
 
 A killed run continues from its last checkpoint with the same command: the policy, critics,
 optimiser states, buffer, generators and the env's state are restored, and the run ends with
-the uninterrupted run's parameters.
+the uninterrupted run's parameters. A run may also continue with more ``steps`` than it was
+begun with (every other setting the same): it then ends as a run asked for that many steps
+from the start.
 """
 
 from __future__ import annotations
@@ -99,7 +101,7 @@ def _restore(
 ) -> tuple[dict[str, Any], sac.TrainState]:
     path = out / "checkpoint.msgpack"
     stored, meta = load_kind(path, CHECKPOINT_KIND)
-    if meta.get("settings") != settings:
+    if _without_steps(meta.get("settings")) != _without_steps(settings):
         stored_settings = meta.get("settings") or {}
         changed = sorted(
             f"{part}.{key}"
@@ -110,6 +112,11 @@ def _restore(
         raise SuperbError(
             f"{path}: holds a run with other settings ({', '.join(changed) or 'unknown'}); "
             "continue it with the same options, or train into another --out"
+        )
+    if meta["step"] > settings["plan"]["steps"]:
+        raise SuperbError(
+            f"{path}: the run is at step {meta['step']:,}, past the {settings['plan']['steps']:,} "
+            "steps asked for; ask for at least as many, or train into another --out"
         )
     state = serialization.from_state_dict(_state_dict(template), stored)
     state = state.replace(key=jax.random.wrap_key_data(np.asarray(state.key)))
@@ -125,6 +132,15 @@ def _restore(
         "obs": np.asarray(meta["observation"], np.float32),
         "loaded": arrays,
     }, state
+
+
+def _without_steps(settings: Any) -> Any:
+    """A run's settings less its length: a run continues with more steps than it was begun
+    with, and ends as a run asked for that many from the start (the steps decide no update,
+    draw or checkpoint before the end)."""
+    if not isinstance(settings, dict) or not isinstance(settings.get("plan"), dict):
+        return settings
+    return {**settings, "plan": {k: v for k, v in settings["plan"].items() if k != "steps"}}
 
 
 # ---------------------------------------------------------------------------- training
