@@ -530,3 +530,33 @@ def test_the_baselines_are_the_tables_seeds_other_columns(tmp_path: Path, family
         settings = [run_settings(*make_job(t.options)) for t in (same, trial)]
         assert _settings_difference(*settings) is None
         assert not set(settings[0]["plan"]["methods"]) & set(settings[1]["plan"]["methods"])
+
+
+def test_a_trial_another_sweep_process_finished_meanwhile_keeps_its_row(
+    env_data: Path, no_ray: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    """Two sweeps of one spec into one folder: each writes trials.jsonl, and the rows of the
+    one that finishes last include the other's trial."""
+    import superb.pipeline.sweep as sweep
+
+    spec = write_spec(tmp_path, ONE_DATASET)
+    out = tmp_path / "out"
+    real = sweep.execute_trial
+    others = []
+
+    def with_another_process(trial, progress=False):  # the other trial finishes meanwhile
+        other = next(t for t in sweep_spec.trials if t.key != trial.key)
+        others.append(real(other, progress=progress))
+        return real(trial, progress=progress)
+
+    from superb.pipeline.sweep_spec import load_spec
+
+    sweep_spec = load_spec(spec, out)
+    monkeypatch.setattr(sweep, "execute_trial", with_another_process)
+    args = ["sweep", str(spec), "--out", str(out), "--quiet", "--bootstrap-reps", "20"]
+    invoke([*args, "--max-trials", "1"], capsys)
+    assert len(others) == 1 and others[0] is not None
+    rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert sorted(r["key"] for r in rows) == sorted(t.key for t in sweep_spec.trials)
+    assert "2 of 2 trials finished" in (out / "summary.md").read_text()

@@ -442,6 +442,7 @@ def run_sweep(
         nonlocal finished
         finished += 1
         rows[row["key"]] = row
+        rows.update(_finished_elsewhere(spec, rows))
         _write_rows(out, spec, rows)
         elapsed = (time.perf_counter() - start) / 60
         echo(f"[{finished}/{len(pending)}, {elapsed:.1f} min] {describe(row)}")
@@ -464,7 +465,22 @@ def run_sweep(
                 "wall_seconds": time.perf_counter() - start,
             },
         )
+    rows.update(_finished_elsewhere(spec, rows))
     return rows
+
+
+def _finished_elsewhere(spec: SweepSpec, rows: dict[str, Row]) -> dict[str, Row]:
+    """The rows of trials that another process of this spec (a second ``superb sweep`` into
+    the same folder) finished since this one began: the rows and summary written here then
+    leave none of them out."""
+    from superb.pipeline.report import load_results
+
+    found = {}
+    for trial in spec.trials:
+        if trial.key not in rows and (trial.run_dir / "results.json").exists():
+            with contextlib.suppress(SuperbError):  # e.g. being written: the next write has it
+                found[trial.key] = trial_row(trial, load_results(trial.run_dir))
+    return found
 
 
 def _prepare_data(trials: list[Trial], progress: bool) -> None:
