@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from superb.common.checks import is_int
 from superb.errors import SuperbError
 from superb.pipeline.job import (
     DEFAULT_ITERATIONS,
@@ -196,9 +197,7 @@ def _resources(fields: Any, where: str) -> Resources:
     if not isinstance(pin, bool):
         raise SuperbError(f"{where}: field 'resources.pin_cores': must be true or false")
     at_once = fields.get("max_concurrent")
-    if at_once is not None and (
-        isinstance(at_once, bool) or not isinstance(at_once, int) or at_once < 1
-    ):
+    if at_once is not None and (not is_int(at_once) or at_once < 1):
         raise SuperbError(
             f"{where}: field 'resources.max_concurrent': must be a positive integer, "
             f"got {at_once!r}"
