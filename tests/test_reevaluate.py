@@ -99,3 +99,39 @@ def test_targets_and_episodes_change_and_nothing_else_may(
         _, err = capsys.readouterr()
         assert info.value.code == 2 and err.count("\n") == 1, err
         assert message in err, err
+
+
+def test_corl_targets_are_the_static_rule_from_corls_return(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    """quick-gym's dt column (``targets.dt_rule=corl``) on hopper: the run's own evaluation
+    equals the generic static rule started at CORL's hopper target 3600 (its configs' first
+    ``target_returns``) with nothing added, run on the trained DT by ``superb evaluate``."""
+    monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
+    runs = tmp_path / "runs"
+    invoke(
+        [
+            "run", "--dataset", "hopper-random", "--data-size", "2000", "--preset", "quick-gym",
+            "--methods", "dt", "--episodes", "2", "--runs-dir", str(runs), "--quiet",
+            *tiny_overrides(*TINY_AGENTS),
+        ],
+        capsys,
+    )  # fmt: skip
+    (run_dir,) = runs.iterdir()
+    ((record,),) = json.loads((run_dir / "results.json").read_text())["records"].values()
+    assert record["last"]["start_target"] == 3600.0
+    out = tmp_path / "static.json"
+    invoke(
+        [
+            "evaluate", str(run_dir), "--set", "targets.dt_rule=column",
+            "--set", "targets.rule=static", "--set", "targets.static_value=3600",
+            "--set", "targets.delta=0", "--quiet", "--out", str(out),
+        ],
+        capsys,
+    )  # fmt: skip
+    (row,) = json.loads(out.read_text())["rows"]
+    for key in ("score", "return", "start_target", "length"):
+        assert row[key] == pytest.approx(record["last"][key], rel=1e-9), key
+    invoke(["evaluate", str(run_dir), "--quiet", "--out", str(tmp_path / "own.json")], capsys)
+    own = json.loads((tmp_path / "own.json").read_text())["rows"][0]
+    assert own["start_target"] == 3600.0  # the run's own rule, read from its config

@@ -572,6 +572,34 @@ def test_a_trial_without_a_column_does_not_depend_on_that_columns_settings(
     assert (trial_status(trial), trial_status(with_cql)) == ("partial", "edited")
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "column"), [("rvsr_fraction", 0.4, "rvsr"), ("dt_rule", "corl", "dt")]
+)
+def test_a_target_field_one_column_reads_is_in_the_digest_of_runs_with_that_column(
+    tmp_path: Path, field: str, value: object, column: str
+) -> None:
+    """``targets.rvsr_fraction`` and ``targets.dt_rule`` steer one column's evaluation: a run
+    without that column computes the same with either value, a run with it does not."""
+    import dataclasses
+
+    from superb.pipeline.job import make_job
+    from superb.pipeline.rundir import config_digest
+
+    def digests(methods: str) -> tuple[str, str]:
+        fields = {"datasets": ["hopper-medium"], "methods": methods, "seeds": [0]}
+        (trial,) = spec_from_fields(fields, tmp_path / "s.toml", tmp_path / methods).trials
+        plan, config = make_job(trial.options)
+        targets = dataclasses.replace(config.targets, **{field: value})
+        return config_digest(plan, config), config_digest(
+            plan, dataclasses.replace(config, targets=targets)
+        )
+
+    without, changed = digests("rvs,superb")
+    assert without == changed
+    with_column, changed = digests(f"rvs,{column}")
+    assert with_column != changed
+
+
 @pytest.mark.parametrize("family", ["antmaze", "gym"])
 def test_the_baselines_are_the_tables_seeds_other_columns(tmp_path: Path, family: str) -> None:
     """experiments/<family>-baselines.toml's trials pool with <family>-table1.toml's of the

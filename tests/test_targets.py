@@ -120,3 +120,57 @@ def test_constant_target_never_moves() -> None:
     np.testing.assert_array_equal(first, [0.25, 0.25, 0.25])
     later = rule.update(first, np.zeros((3, 2)), np.array([1.0, -1.0, 5.0]))
     np.testing.assert_array_equal(later, first)
+
+
+def test_corl_targets_replace_the_dt_columns_rule_alone() -> None:
+    """``targets.dt_rule=corl``: the dt column starts at CORL's target return of the
+    dataset's env (its configs: hopper 3600, halfcheetah 12000, walker2d 5000) and subtracts
+    each reward; DT-SB(n) and RvS keep the configured rule (here static from the labels)."""
+    from superb.core.augment import label_setup
+    from superb.pipeline.columns import Column
+    from superb.pipeline.config import TargetConfig
+    from superb.pipeline.stages import column_targets
+    from tests.conftest import random_dataset
+
+    data = random_dataset(np.random.default_rng(0), [5, 7])
+    setup = label_setup(data, gamma=1.0, end_rule="paper")
+    labels = np.array([2.0, 9.0, 4.0])
+    config = TargetConfig(rule="static", dt_rule="corl")
+    observations = np.zeros((2, 3))
+    for dataset, corl in (
+        ("hopper-medium-replay", 3600.0),
+        ("/data/halfcheetah-medium-replay-v2.hdf5", 12000.0),
+        ("walker2d-medium", 5000.0),
+    ):
+        rule = column_targets(config, Column.parse("dt"), setup, None, labels, dataset)
+        start = rule.initial(observations)
+        np.testing.assert_array_equal(start, [corl, corl])
+        after = rule.update(start, observations, np.array([1.5, -2.0]))
+        np.testing.assert_array_equal(after, [corl - 1.5, corl + 2.0])
+        for other in ("dt-sb1", "rvs"):
+            rule = column_targets(config, Column.parse(other), setup, None, labels, dataset)
+            np.testing.assert_array_equal(rule.initial(observations), [9.0, 9.0])
+    column = TargetConfig(rule="static")  # the default dt_rule: the column's rule, as RvS
+    rule = column_targets(column, Column.parse("dt"), setup, None, labels, "hopper-medium")
+    np.testing.assert_array_equal(rule.initial(observations), [9.0, 9.0])
+
+
+def test_corl_targets_are_checked_only_for_a_run_with_a_dt_column() -> None:
+    from superb.core.augment import label_setup
+    from superb.pipeline.columns import Column
+    from superb.pipeline.config import TargetConfig
+    from superb.pipeline.stages import check_dt_targets
+    from tests.conftest import random_dataset
+
+    data = random_dataset(np.random.default_rng(0), [5, 7])
+    discounted = label_setup(data, gamma=0.99)
+    corl = TargetConfig(dt_rule="corl")
+    rvs = [Column.parse("rvs"), Column.parse("dt-sb1")]
+    check_dt_targets(corl, rvs, "pointmaze-medium-stitch", discounted)  # no dt column
+    check_dt_targets(
+        corl, [Column.parse("dt")], "hopper-medium", label_setup(data, gamma=1.0, end_rule="paper")
+    )
+    with pytest.raises(SuperbError, match="pointmaze-medium-stitch is none of them"):
+        check_dt_targets(corl, [Column.parse("dt")], "pointmaze-medium-stitch", discounted)
+    with pytest.raises(SuperbError, match=r"labels have gamma 0\.99 and reward transform"):
+        check_dt_targets(corl, [Column.parse("dt")], "hopper-medium", discounted)

@@ -123,6 +123,19 @@ def main() -> None:
             "qrn.time_limit=200: pointmaze-medium-stitch-singletask's episodes end at 1000 "
             "steps (its env's step limit); set qrn.time_limit=1000",
         ),
+        (
+            [*small_maze_run("targets.dt_rule=corl"), "--methods", "dt"],
+            "targets.dt_rule=corl: CORL's DT target returns are for halfcheetah, hopper, "
+            "walker2d; pointmaze-medium-stitch-singletask is none of them",
+        ),
+        (
+            run(
+                *("--dataset", "hopper-random", "--data-size", "2000", "--methods", "rvs,dt"),
+                *("--set", "targets.dt_rule=corl", "--set", "labels.gamma=0.99"),
+            ),
+            "targets.dt_rule=corl: CORL's targets are undiscounted returns of the stored "
+            "rewards, and this run's labels have gamma 0.99",
+        ),
     ]
     expected = [{"args": args, "message": message} for args, message in cases]
     (BAD / "EXPECTED.json").write_text(json.dumps(expected, indent=1) + "\n")

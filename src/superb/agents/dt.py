@@ -81,6 +81,7 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import flax.linen as nn
@@ -105,6 +106,7 @@ from superb.errors import SuperbError
 
 __all__ = [
     "CHECKPOINT_KIND",
+    "CORL_TARGET_RETURNS",
     "HISTORY_KEYS",
     "PRESETS",
     "DTConfig",
@@ -112,6 +114,7 @@ __all__ = [
     "DTPolicy",
     "TrainState",
     "act_window",
+    "corl_target_return",
     "create",
     "dt_optimizer",
     "dt_preset",
@@ -132,6 +135,15 @@ HISTORY_KEYS: tuple[str, ...] = (
     "grad_norm",  # global gradient norm before clipping
     "learning_rate",  # the warmup schedule's rate of the update
 )
+# CORL's evaluation targets for D4RL Gym (its configs' first ``target_returns``, the values of
+# Chen et al.'s DT paper): undiscounted returns of a 1000-step episode, the same for every
+# dataset of the env. CORL's AntMaze target 1.0 means "reach the goal" on D4RL's 0/1 reward;
+# on this project's r - 1 discounted maze labels the dynamic rule plays that role.
+CORL_TARGET_RETURNS: dict[str, float] = {
+    "halfcheetah": 12_000.0,
+    "hopper": 3_600.0,
+    "walker2d": 5_000.0,
+}
 _ACTION_SLACK = 1e-4  # dataset actions may exceed [-1, 1] by this much (float rounding)
 _INIT = nn.initializers.normal(0.02)
 
@@ -235,6 +247,19 @@ def dt_preset(name: str) -> DTConfig:
     if name == "quick":
         return DTConfig(embed_dim=64, num_layers=2, steps=20_000, warmup_steps=1000)
     raise SuperbError(f"unknown dt preset {name!r} (choose from {PRESETS})")
+
+
+def corl_target_return(dataset: str) -> float:
+    """CORL's DT target return for ``dataset`` (a name or a D4RL-named file, e.g.
+    ``hopper-medium-replay`` or ``.../hopper-medium-replay-v2.hdf5``), from its env."""
+    env = Path(dataset).name.lower().split("-")[0]
+    if env not in CORL_TARGET_RETURNS:
+        raise SuperbError(
+            f"targets.dt_rule=corl: CORL's DT target returns are for "
+            f"{', '.join(sorted(CORL_TARGET_RETURNS))}; {dataset} is none of them "
+            "(use targets.dt_rule=column)"
+        )
+    return CORL_TARGET_RETURNS[env]
 
 
 def _check_real(

@@ -13,7 +13,8 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     [-1/(1-gamma), 0], ensemble mean, top 5 of 20 quantiles, policy 2 x 1024 for 100 epochs.
 ``paper-gym``
     The Gym values: raw rewards, undiscounted (gamma 1, as RvS), QRN lr 3e-4 for 10 epochs,
-    ensemble min, policy 400 epochs.
+    ensemble min, policy 400 epochs; DT from CORL's target returns, RvS-R at reward fraction
+    0.4 (``_GYM_TARGETS``).
 ``quick``
     Sized for a 2-core CPU (docs/design-notes.md): QRN 3 x (3 x 256) for 4 epochs, policy
     2 x 256 for 10 epochs, the ``bootstrap`` end-of-episode rule, the dataset's own reward
@@ -71,6 +72,7 @@ __all__ = [
 ]
 
 TARGET_RULES: tuple[str, ...] = ("dynamic", "static")
+DT_TARGET_RULES: tuple[str, ...] = ("column", "corl")
 ACTION_CHOICES: tuple[str, ...] = ("mean", "sample")
 
 
@@ -154,9 +156,14 @@ class TargetConfig:
     # reward-to-go (D4RL's reference returns per step where the dataset has them, else the
     # data's own range), as Emmons et al.'s "reward fraction"
     rvsr_fraction: float = 1.0
+    # The dt column's targets: "column", the rule above on the Monte-Carlo return model (as
+    # RvS); "corl", CORL's fixed target return of the Gym env (superb.agents.dt
+    # CORL_TARGET_RETURNS) decremented by each reward. DT-SB(n) keeps SB(n)'s targets.
+    dt_rule: str = "column"
 
     def __post_init__(self) -> None:
         _choice("targets", "rule", self.rule, TARGET_RULES)
+        _choice("targets", "dt_rule", self.dt_rule, DT_TARGET_RULES)
         if not (isinstance(self.rvsr_fraction, int | float) and math.isfinite(self.rvsr_fraction)):
             raise SuperbError(
                 f"targets.rvsr_fraction must be a finite number, got {self.rvsr_fraction!r}"
@@ -234,6 +241,17 @@ def _paper_antmaze() -> SuperbConfig:
     )
 
 
+# The Gym presets' targets: ensemble min over the top 5 quantiles for RvS and SB(n) (the
+# paper's). DT from CORL's fixed target returns, as CORL and the paper's DT numbers. RvS-R at
+# 0.4 of the way from D4RL's random to expert reward per step: chosen on
+# halfcheetah-medium-replay (data seed 0, training seed 0) from Emmons et al.'s sweep 0.3-1.2,
+# where 1.0 asked for 12.1 per step against the buffer's best 5.0 and scored 0.1, 0.4 40.2
+# (experiments/README.md); the other datasets and seeds are reported on it untuned.
+_GYM_TARGETS = TargetConfig(
+    rule="dynamic", aggregate="min", top_k=5, dt_rule="corl", rvsr_fraction=0.4
+)
+
+
 def _paper_gym() -> SuperbConfig:
     return SuperbConfig(
         labels=LabelConfig(
@@ -242,7 +260,7 @@ def _paper_gym() -> SuperbConfig:
         qrn=QRNConfig(learning_rate=3e-4, epochs=10),
         augment=AugmentConfig(aggregate="min", top_k=5),
         policy=PolicyConfig(hidden=(1024, 1024), epochs=400),
-        targets=TargetConfig(rule="dynamic", aggregate="min", top_k=5),
+        targets=_GYM_TARGETS,
         iql=iql_preset("paper-locomotion"),
         dt=dt_preset("paper-locomotion"),
         cql=cql_preset("paper-locomotion"),
@@ -287,7 +305,7 @@ def _quick_gym() -> SuperbConfig:
             gamma=1.0, reward_transform="identity", end_rule="paper", clip_targets=False
         ),
         augment=AugmentConfig(aggregate="min", top_k=5),
-        targets=TargetConfig(rule="dynamic", aggregate="min", top_k=5),
+        targets=_GYM_TARGETS,
         iql=replace(iql_preset("paper-locomotion"), steps=200_000, chunk_steps=5000),
         # 200 epochs: on halfcheetah-medium-replay (110k, the tuning task, seed 0) RvS scored
         # 2.2 / 21.9 / 36.5 after 10 / 50 / 200 epochs (quick's 10 are ~1k updates)

@@ -109,6 +109,7 @@ def _action_and_targets(
     folder: Path,
     config: SuperbConfig,
     inputs: Any,
+    dataset: str,
     seed: int,
     episodes: int,
 ) -> tuple[Any, Any]:
@@ -136,7 +137,7 @@ def _action_and_targets(
     elif column.needs_superb:
         labels, model = _labels_and_model(folder, column)
         setup = undiscounted_setup(inputs.data) if column.label_source else inputs.setup
-        targets = column_targets(config.targets, column, setup, model, labels)
+        targets = column_targets(config.targets, column, setup, model, labels, dataset)
     if column.kind in ("dt", "dtsb"):
         from superb.agents.dt import DTPolicy, load_dt
 
@@ -183,7 +184,9 @@ def reevaluate(
             raise SuperbError(f"{run_dir}: its dataset {plan.dataset} has no env to evaluate in")
         folder = run_dir / f"seed-{seed}"
         for column in chosen:
-            policy, targets = _action_and_targets(column, folder, config, inputs, seed, episodes)
+            policy, targets = _action_and_targets(
+                column, folder, config, inputs, plan.dataset, seed, episodes
+            )
             rows.append({"column": column.key, "seed": seed, **evaluate(policy, targets)})
     return Reevaluation(plan.dataset, tuple(overrides), episodes, rows)
 

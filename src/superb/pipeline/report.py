@@ -546,11 +546,19 @@ def pool_seed_runs(run_dirs: list[Path]) -> list[dict[str, Any]]:
 
 def _settings_difference(a: dict[str, Any], b: dict[str, Any]) -> str | None:
     """Where two runs' :func:`run_settings` differ beyond their seeds and columns: config
-    sections only one of them uses are not compared."""
-    shared = set(a["config"]) & set(b["config"])
+    sections and fields only one of them uses are not compared."""
+
+    def shared(run: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
+        config, others = run["config"], other["config"]
+        return {
+            section: {k: v for k, v in fields.items() if k in others[section]}
+            for section, fields in config.items()
+            if section in others
+        }
+
     return _first_difference(
-        {"plan": a["plan"], "config": {k: a["config"][k] for k in shared}},
-        {"plan": b["plan"], "config": {k: b["config"][k] for k in shared}},
+        {"plan": a["plan"], "config": shared(a, b)},
+        {"plan": b["plan"], "config": shared(b, a)},
         ignore={"seeds", "data_seed", "methods"},
     )
 

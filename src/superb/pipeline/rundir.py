@@ -70,11 +70,13 @@ def _digest(payload: dict[str, object]) -> str:
 # The config sections only some columns read: a run without those columns does not depend on
 # them, so a change to their settings (a new default) leaves its results valid.
 _COLUMN_SECTIONS = {"iql": ("iql",), "dt": ("dt", "dtsb"), "cql": ("cql",)}
+# Likewise single fields of shared sections that one column alone reads.
+_COLUMN_FIELDS = {("targets", "rvsr_fraction"): ("rvsr",), ("targets", "dt_rule"): ("dt",)}
 
 
 def run_settings(plan: RunPlan, config: SuperbConfig) -> dict[str, Any]:
-    """The plan and the config sections the run's columns use, as ``config.json`` holds them
-    (:func:`_read_back_payload`): what the run's results depend on."""
+    """The plan and the config sections and fields the run's columns use, as ``config.json``
+    holds them (:func:`_read_back_payload`): what the run's results depend on."""
     from superb.pipeline.columns import expand_methods
 
     payload = _read_back_payload(plan, config)
@@ -84,6 +86,9 @@ def run_settings(plan: RunPlan, config: SuperbConfig) -> dict[str, Any]:
     for section, used_by in _COLUMN_SECTIONS.items():
         if not kinds & set(used_by):
             sections.pop(section)
+    for (section, name), used_by in _COLUMN_FIELDS.items():
+        if not kinds & set(used_by):
+            sections[section].pop(name)
     return payload
 
 

@@ -34,6 +34,7 @@ from superb.pipeline.plan import RunPlan
 
 __all__ = [
     "Context",
+    "check_dt_targets",
     "check_time_limit",
     "configured_superb",
     "dt_stage",
@@ -357,11 +358,40 @@ def target_rule(
 
 
 def column_targets(
-    cfg: TargetConfig, column: Column, setup: LabelSetup, model: Any, labels: np.ndarray
+    cfg: TargetConfig,
+    column: Column,
+    setup: LabelSetup,
+    model: Any,
+    labels: np.ndarray,
+    dataset: str,
 ) -> TargetRule:
     """The target rule of a column conditioned on SUPERB's ``labels`` (RvS, SB(n), DT,
-    DT-SB(n)): :func:`target_rule`, static for the ``superb-static`` variant."""
+    DT-SB(n)): :func:`target_rule`, static for the ``superb-static`` variant; for the ``dt``
+    column under ``targets.dt_rule=corl`` CORL's fixed target return of ``dataset``'s env,
+    decremented by each reward (:func:`check_dt_targets` has checked that it applies)."""
+    if column.kind == "dt" and cfg.dt_rule == "corl":
+        from superb.agents.dt import corl_target_return
+
+        return TargetRule("static", value=corl_target_return(dataset))
     return target_rule(cfg, setup, model, labels, static=column.variant == "static")
+
+
+def check_dt_targets(cfg: TargetConfig, columns: list[Column], dataset: str, setup: Any) -> None:
+    """``targets.dt_rule=corl`` is CORL's undiscounted return of a Gym env: refused up front
+    for a run with a ``dt`` column on another dataset or on discounted or transformed labels,
+    where the number would mean another return."""
+    if cfg.dt_rule != "corl" or not any(c.kind == "dt" for c in columns):
+        return
+    from superb.agents.dt import corl_target_return
+
+    corl_target_return(dataset)
+    if setup.gamma != 1.0 or setup.reward_transform != "identity":
+        raise SuperbError(
+            f"targets.dt_rule=corl: CORL's targets are undiscounted returns of the stored "
+            f"rewards, and this run's labels have gamma {setup.gamma:g} and reward transform "
+            f"{setup.reward_transform} (set labels.gamma=1 and labels.reward_transform="
+            "identity, or targets.dt_rule=column)"
+        )
 
 
 def _acting(
@@ -467,7 +497,12 @@ def policy_stage(
         steps, labels = policy_training_labels(superb, column.label_iteration, keep)
         n = column.label_iteration
         targets = column_targets(
-            ctx.config.targets, column, superb.setup, superb.models[n], superb.labels[n]
+            ctx.config.targets,
+            column,
+            superb.setup,
+            superb.models[n],
+            superb.labels[n],
+            ctx.plan.dataset,
         )
     evaluations: list[dict[str, Any]] = []
     start = time.perf_counter()
@@ -554,7 +589,12 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     evaluations: list[dict[str, Any]] = []
     if (evaluate := _evaluator(ctx, seed)) is not None:
         targets = column_targets(
-            ctx.config.targets, column, superb.setup, superb.models[n], superb.labels[n]
+            ctx.config.targets,
+            column,
+            superb.setup,
+            superb.models[n],
+            superb.labels[n],
+            ctx.plan.dataset,
         )
         summary = evaluate(DTPolicy(model, ctx.plan.eval_episodes), targets)
         record = {"seed": seed, "column": column.key, "epoch": ctx.config.dt.steps, **summary}
