@@ -379,6 +379,14 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
     only_summary = invoke([*args, "--max-trials", "0"], capsys)
     assert "running 0 (--max-trials)" in only_summary and (out / "summary.md").is_file()
     assert len(read(out / "sweep.json")["invocations"]) == 2
+    import shutil
+
+    shutil.rmtree(runs / "data0-seed1")  # as the edited-spec message suggests
+    invoke([*args, "--max-trials", "0"], capsys)
+    rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert [row["key"] for row in rows] == [f"default/{DATASETS[0]}/data0-seed0"]
+    assert "1 of 2 trials finished" in (out / "summary.md").read_text()
+    invoke([*args, "--seeds", "1:2"], capsys)  # and the removed trial runs again
 
     from superb.pipeline.cli import main
 

@@ -468,6 +468,7 @@ def run_sweep(
             },
         )
     rows.update(_finished_elsewhere(spec, rows))
+    _write_rows(out, spec, rows)  # the trials finished now: a removed trial's row goes too
     return rows
 
 
