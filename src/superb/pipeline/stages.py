@@ -376,6 +376,19 @@ def column_targets(
     return target_rule(cfg, setup, model, labels, static=column.variant == "static")
 
 
+def _run_targets(ctx: Context, column: Column, superb: SuperbResult) -> TargetRule:
+    """:func:`column_targets` of a column of this run, on its SUPERB run's labels and model."""
+    n = column.label_iteration
+    return column_targets(
+        ctx.config.targets,
+        column,
+        superb.setup,
+        superb.models[n],
+        superb.labels[n],
+        ctx.plan.dataset,
+    )
+
+
 def check_dt_targets(cfg: TargetConfig, columns: list[Column], dataset: str, setup: Any) -> None:
     """``targets.dt_rule=corl`` is CORL's undiscounted return of a Gym env: refused up front
     for a run with a ``dt`` column on another dataset or on discounted or transformed labels,
@@ -495,15 +508,7 @@ def policy_stage(
         assert superb is not None
         keep = column.variant == "keep-original" or ctx.config.augment.keep_original
         steps, labels = policy_training_labels(superb, column.label_iteration, keep)
-        n = column.label_iteration
-        targets = column_targets(
-            ctx.config.targets,
-            column,
-            superb.setup,
-            superb.models[n],
-            superb.labels[n],
-            ctx.plan.dataset,
-        )
+        targets = _run_targets(ctx, column, superb)
     evaluations: list[dict[str, Any]] = []
     start = time.perf_counter()
 
@@ -566,7 +571,8 @@ def policy_stage(
 def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> dict[str, Any]:
     """Train a Decision Transformer column: ``dt`` on the Monte-Carlo labels, ``dt-sbN`` on
     SB(N)'s, each evaluated with the target rule of the RvS column on the same labels (the
-    dynamic targets of that iteration's return model, or the static rule). DT's actions are
+    dynamic targets of that iteration's return model, or the static rule; ``dt`` under
+    ``targets.dt_rule=corl`` from CORL's fixed return, :func:`column_targets`). DT's actions are
     deterministic (its tanh head; ``evaluation.actions`` does not apply), and it is evaluated
     once, after its last update (``--eval-every`` counts RvS epochs)."""
     from superb.agents.dt import DTPolicy, load_dt, save_dt, train_dt
@@ -588,14 +594,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     )
     evaluations: list[dict[str, Any]] = []
     if (evaluate := _evaluator(ctx, seed)) is not None:
-        targets = column_targets(
-            ctx.config.targets,
-            column,
-            superb.setup,
-            superb.models[n],
-            superb.labels[n],
-            ctx.plan.dataset,
-        )
+        targets = _run_targets(ctx, column, superb)
         summary = evaluate(DTPolicy(model, ctx.plan.eval_episodes), targets)
         record = {"seed": seed, "column": column.key, "epoch": ctx.config.dt.steps, **summary}
         evaluations.append(record)
