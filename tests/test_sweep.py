@@ -386,7 +386,9 @@ def test_without_ray_the_trials_run_here_and_an_edited_spec_is_refused(
     rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
     assert [row["key"] for row in rows] == [f"default/{DATASETS[0]}/data0-seed0"]
     assert "1 of 2 trials finished" in (out / "summary.md").read_text()
-    invoke([*args, "--seeds", "1:2"], capsys)  # and the removed trial runs again
+    again = invoke([*args, "--seeds", "1:2"], capsys)  # and the removed trial runs again
+    assert "1 trials: 0 finished, 0 to resume, 1 new" in again
+    assert (runs / "data0-seed1/results.json").is_file()
 
     from superb.pipeline.cli import main
 

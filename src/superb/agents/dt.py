@@ -81,7 +81,6 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import flax.linen as nn
@@ -114,7 +113,6 @@ __all__ = [
     "DTPolicy",
     "TrainState",
     "act_window",
-    "corl_target_return",
     "create",
     "dt_optimizer",
     "dt_preset",
@@ -247,19 +245,6 @@ def dt_preset(name: str) -> DTConfig:
     if name == "quick":
         return DTConfig(embed_dim=64, num_layers=2, steps=20_000, warmup_steps=1000)
     raise SuperbError(f"unknown dt preset {name!r} (choose from {PRESETS})")
-
-
-def corl_target_return(dataset: str) -> float:
-    """CORL's DT target return for ``dataset`` (a name or a D4RL-named file, e.g.
-    ``hopper-medium-replay`` or ``.../hopper-medium-replay-v2.hdf5``), from its env."""
-    env = Path(dataset).name.lower().split("-")[0]
-    if env not in CORL_TARGET_RETURNS:
-        raise SuperbError(
-            f"targets.dt_rule=corl: CORL's DT target returns are for "
-            f"{', '.join(sorted(CORL_TARGET_RETURNS))}; {dataset} is none of them "
-            "(use targets.dt_rule=column)"
-        )
-    return CORL_TARGET_RETURNS[env]
 
 
 def _check_real(

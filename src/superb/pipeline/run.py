@@ -37,7 +37,7 @@ from superb.common.atomic import write_text
 from superb.core.augment import SuperbResult
 from superb.core.stopping import choose_iterations
 from superb.errors import SuperbError
-from superb.pipeline.columns import AUTO_KEY, Column, expand_methods
+from superb.pipeline.columns import AUTO_KEY, Column
 from superb.pipeline.config import SuperbConfig
 from superb.pipeline.metrics import MetricsLog
 from superb.pipeline.plan import RunPlan
@@ -82,8 +82,7 @@ def prepare_inputs(
     )
     setup = resolve_labels(config, spec, data)
     check_time_limit(config.qrn, spec)
-    columns = expand_methods(plan.methods, plan.iterations, plan.auto_iterations)
-    check_dt_targets(config.targets, columns, plan.dataset, setup)
+    check_dt_targets(config.targets, plan.columns, plan.dataset, setup)
     _check_head(config, setup)
     values = task_true_values(data, spec, setup.gamma) if truth and spec is not None else None
     return Inputs(data, spec, setup, values)

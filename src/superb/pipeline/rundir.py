@@ -77,10 +77,8 @@ _COLUMN_FIELDS = {("targets", "rvsr_fraction"): ("rvsr",), ("targets", "dt_rule"
 def run_settings(plan: RunPlan, config: SuperbConfig) -> dict[str, Any]:
     """The plan and the config sections and fields the run's columns use, as ``config.json``
     holds them (:func:`_read_back_payload`): what the run's results depend on."""
-    from superb.pipeline.columns import expand_methods
-
     payload = _read_back_payload(plan, config)
-    kinds = {c.kind for c in expand_methods(plan.methods, plan.iterations, plan.auto_iterations)}
+    kinds = {c.kind for c in plan.columns}
     sections = payload["config"]
     assert isinstance(sections, dict)
     for section, used_by in _COLUMN_SECTIONS.items():

@@ -370,9 +370,7 @@ def column_targets(
     column under ``targets.dt_rule=corl`` CORL's fixed target return of ``dataset``'s env,
     decremented by each reward (:func:`check_dt_targets` has checked that it applies)."""
     if column.kind == "dt" and cfg.dt_rule == "corl":
-        from superb.agents.dt import corl_target_return
-
-        return TargetRule("static", value=corl_target_return(dataset))
+        return TargetRule("static", value=_corl_target_return(dataset))
     return target_rule(cfg, setup, model, labels, static=column.variant == "static")
 
 
@@ -389,15 +387,30 @@ def _run_targets(ctx: Context, column: Column, superb: SuperbResult) -> TargetRu
     )
 
 
-def check_dt_targets(cfg: TargetConfig, columns: list[Column], dataset: str, setup: Any) -> None:
+def _corl_target_return(dataset: str) -> float:
+    """CORL's DT target return for ``dataset`` (a name or a D4RL-named file, e.g.
+    ``hopper-medium-replay`` or ``.../hopper-medium-replay-v2.hdf5``), from its env."""
+    from superb.agents.dt import CORL_TARGET_RETURNS
+
+    env = Path(dataset).name.lower().split("-")[0]
+    if env not in CORL_TARGET_RETURNS:
+        raise SuperbError(
+            f"targets.dt_rule=corl: CORL's DT target returns are for "
+            f"{', '.join(sorted(CORL_TARGET_RETURNS))}; {dataset} is none of them "
+            "(use targets.dt_rule=column)"
+        )
+    return CORL_TARGET_RETURNS[env]
+
+
+def check_dt_targets(
+    cfg: TargetConfig, columns: list[Column], dataset: str, setup: LabelSetup
+) -> None:
     """``targets.dt_rule=corl`` is CORL's undiscounted return of a Gym env: refused up front
     for a run with a ``dt`` column on another dataset or on discounted or transformed labels,
     where the number would mean another return."""
     if cfg.dt_rule != "corl" or not any(c.kind == "dt" for c in columns):
         return
-    from superb.agents.dt import corl_target_return
-
-    corl_target_return(dataset)
+    _corl_target_return(dataset)
     if setup.gamma != 1.0 or setup.reward_transform != "identity":
         raise SuperbError(
             f"targets.dt_rule=corl: CORL's targets are undiscounted returns of the stored "
