@@ -235,3 +235,36 @@ def test_with_rewards_records_that_the_data_has_rewards() -> None:
     assert data.with_rewards(np.ones(6)).metadata["has_rewards"] is True
     with pytest.raises(DataError, match="field 'rewards': has 1e\\+39 at step 0, beyond"):
         data.with_rewards(np.array([1e39, 0, 0, 0, 0, 0]))
+
+
+def test_fingerprint_tells_apart_data_that_differ_in_any_field_training_reads() -> None:
+    base = _arrays()
+    data = Trajectories.from_arrays(**base)
+    copy = Trajectories.from_arrays(**{k: v.copy() for k, v in base.items()}, metadata={"x": 1})
+    assert len(data.fingerprint()) == 16 and copy.fingerprint() == data.fingerprint()
+    assert data.with_metadata(source="elsewhere").fingerprint() == data.fingerprint()
+    changed = []
+    for name in ("observations", "actions", "rewards"):
+        arrays = {k: v.copy() for k, v in base.items()}
+        arrays[name].reshape(-1)[4] += 1e-6 if name == "rewards" else 1
+        changed.append(Trajectories.from_arrays(**arrays))
+    moved = {**base, "terminals": np.roll(base["terminals"], 1)}  # episode 0 ends a step later
+    changed.append(Trajectories.from_arrays(**moved))
+    as_timeout = {
+        **base,
+        "terminals": np.zeros(6, bool),
+        "timeouts": base["terminals"] | base["timeouts"],
+    }
+    changed.append(Trajectories.from_arrays(**as_timeout))  # the same ends, other flags
+    # recorded successors, and one of them (the terminal step 2's) another
+    successors = np.roll(base["observations"], -1, axis=0)
+    changed.append(Trajectories.from_arrays(**base, next_observations=successors))
+    other = successors.copy()
+    other[2] += 1
+    changed.append(Trajectories.from_arrays(**base, next_observations=other))
+    # both episodes one recorded trajectory (a success split had cut it); the default
+    # (every episode its own trajectory) written out is the same data
+    changed.append(data.with_trajectory_starts([0, 6]))
+    assert data.with_trajectory_starts([0, 3, 6]).fingerprint() == data.fingerprint()
+    prints = {d.fingerprint() for d in changed}
+    assert len(prints) == len(changed) and data.fingerprint() not in prints

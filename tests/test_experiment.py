@@ -91,6 +91,12 @@ def test_run_writes_everything_and_report_regenerates(
 
     results = json.loads((run_dir / "results.json").read_text(), parse_constant=no_constants)
     assert results["columns"] == ["bc", "pbc", "rvs", "sb1", "sb2"]
+    # the data the run read, as a fresh load of the same dataset and seed hashes it
+    from superb.envs import datasets
+
+    fresh, _ = datasets.load(DATASET, size=2000, seed=0, progress=False)
+    assert results["dataset_info"]["fingerprint"] == fresh.fingerprint()
+    assert results["data_seed"] == 0
     # BC has no target: null, not NaN
     assert results["records"]["bc"][0]["last"]["start_target"] is None
     records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]

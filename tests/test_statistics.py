@@ -353,3 +353,59 @@ def test_report_pool_joins_columns_run_as_separate_jobs_on_the_same_seeds(
     a2 = _seed_run(tmp_path, "a2", "maze", [2], {"rvs": [30.0], "sb1": [90.0]}, config=other_cql)
     (pooled,) = pool_seed_runs([*runs, a2])
     assert pooled["columns"] == ["rvs", "sb1"]  # seed 2 has no CQL: the common columns
+
+
+def test_pooled_rows_say_when_one_dataset_seeds_runs_saw_different_data(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Runs of one dataset seed whose data fingerprints differ (a buffer made anew on another
+    machine) are pooled and marked; other dataset seeds, equal fingerprints and runs from
+    before fingerprints were recorded are not."""
+    from superb.pipeline.report import load_results, pool_runs, pool_seed_runs
+
+    def run(name: str, seed: int, fingerprint: str | None, data_seed: int = 0) -> Path:
+        run_dir = _seed_run(tmp_path, name, "maze", [seed], {"rvs": [10.0]}, data_seed=data_seed)
+        results = json.loads((run_dir / "results.json").read_text())
+        if fingerprint is not None:
+            results |= {"dataset_info": {"fingerprint": fingerprint}, "data_seed": data_seed}
+        (run_dir / "results.json").write_text(json.dumps(results))
+        return run_dir
+
+    same = [run("a", 0, "f0"), run("b", 1, "f0"), run("c", 2, None), run("d", 0, "f9", 1)]
+    (pooled,) = pool_seed_runs(same)
+    assert pooled["data_differ"] == "" and "data differ" not in results_table([pooled])
+    other = run("e", 3, "f1")
+    (pooled,) = pool_seed_runs([*same, other])
+    assert pooled["data_differ"] == "data seed 0: 2 versions"
+    table = results_table([pooled])
+    assert "maze (5 seeds; data differ)" in table
+    assert "maze (data seed 0: 2 versions)" in table
+    # the sweep's summary pools with pool_runs
+    loaded = [load_results(d) for d in [*same, other]]
+    assert pool_runs(loaded, "maze")["data_differ"] == "data seed 0: 2 versions"
+    assert pool_runs(loaded[:4], "maze")["data_differ"] == ""
+
+    # runs from before fingerprints: the Monte-Carlo labels' statistics (iteration 0) tell;
+    # the iterations after it, and the return model's diagnostics beside the labels' own
+    # statistics, differ between training seeds of the same data
+    def stats(mc_mean: float, seed: int) -> dict:
+        monte_carlo = {"mean": mc_mean, "max": 9.0, "model_estimate_at_start": 3.0 + seed}
+        return {str(seed): [monte_carlo, {"mean": 20.0 + seed, "max": 30.0}]}
+
+    old = [{**load_results(d), "label_statistics": stats(5.0, k)} for k, d in enumerate(same)]
+    assert pool_runs(old, "maze")["data_differ"] == ""
+    remade = {**load_results(same[1]), "label_statistics": stats(5.5, 1)}
+    assert pool_runs([old[0], remade], "maze")["data_differ"] == "data seed 0: 2 versions"
+    text = invoke(
+        [
+            "report",
+            *map(str, [*same, other]),
+            "--pool",
+            "--bootstrap-reps",
+            "20",
+            "--out",
+            str(tmp_path / "plots"),
+        ],
+        capsys,
+    )
+    assert "maze (5 seeds; data differ)" in text

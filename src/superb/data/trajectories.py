@@ -12,6 +12,7 @@ which return computations may bootstrap). When a step is flagged both, terminal 
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
@@ -33,6 +34,17 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+# The fields :meth:`Trajectories.fingerprint` hashes: those training reads.
+_FINGERPRINTED = (
+    "observations",
+    "actions",
+    "rewards",
+    "terminals",
+    "timeouts",
+    "episode_starts",
+    "next_observations",
+    "recorded_trajectory_starts",
+)
 
 
 def _check_numeric(name: str, array: np.ndarray, ranks: tuple[int, ...]) -> np.ndarray:
@@ -219,6 +231,22 @@ class Trajectories:
             extras=extras,
             metadata=metadata or {},
         )
+
+    def fingerprint(self) -> str:
+        """16 hex digits of a SHA-256 over what training reads (steps, flags, episode and
+        trajectory boundaries; not ``extras`` or ``metadata``): runs that pool seeds on one
+        dataset compare it to tell whether they saw the same data, e.g. a buffer made anew
+        on another machine."""
+        digest = hashlib.sha256()
+        for name in _FINGERPRINTED:
+            array = getattr(self, name)
+            if array is None:
+                digest.update(f"{name}:none;".encode())
+                continue
+            array = np.ascontiguousarray(array)
+            digest.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
+            digest.update(array.tobytes())
+        return digest.hexdigest()[:16]
 
     # ----------------------------------------------------------------- shape facts
     @property

@@ -30,6 +30,7 @@ from superb.pipeline.statistics import (
 __all__ = [
     "aggregate_table",
     "auto_table",
+    "data_versions",
     "diagnostics_table",
     "load_results",
     "plot_aggregate",
@@ -79,7 +80,8 @@ def results_table(results: list[dict[str, Any]]) -> str:
     rows = []
     for result in results:
         seeds = len(result["seeds"])
-        row = [f"{result['dataset']} ({seeds} seed{'s' if seeds > 1 else ''})"]
+        differ = "; data differ" if result.get("data_differ") else ""
+        row = [f"{result['dataset']} ({seeds} seed{'s' if seeds > 1 else ''}{differ})"]
         row += [
             _cell(_values(result, c, "last", "score"), _values(result, c, "best", "score"))
             for c in cols
@@ -104,6 +106,13 @@ def results_table(results: list[dict[str, Any]]) -> str:
         f"training in brackets); {', '.join(map(str, episodes))} evaluation episodes each, "
         f"{' / '.join(how.get(a, a) for a in actions)}."
     )
+    if differ := [f"{r['dataset']} ({r['data_differ']})" for r in results if r.get("data_differ")]:
+        text += (
+            " Rows marked 'data differ' pool runs whose data differ for the same dataset seed"
+            " (their results.json's `dataset_info.fingerprint` or Monte-Carlo label"
+            f" statistics differ): {'; '.join(differ)}; a generated set made anew on another"
+            " machine, or a changed file."
+        )
     if not all(r.get("evaluated", True) for r in results):
         text += " Datasets without a known evaluation environment have no scores."
     return text
@@ -540,7 +549,8 @@ def pool_seed_runs(run_dirs: list[Path]) -> list[dict[str, Any]]:
                         f"{other} too, with other seeds beside it; --pool counts each seed once"
                     )
         results = [_join_columns(same) for same in by_seeds.values()]
-        pooled.append(results[0] if len(results) == 1 else pool_runs(results, dataset))
+        row = results[0] if len(results) == 1 else pool_runs(results, dataset)
+        pooled.append({**row, "data_differ": data_versions([r for _, r, _ in runs])})
     return pooled
 
 
@@ -625,4 +635,39 @@ def pool_runs(results: list[dict[str, Any]], name: str) -> dict[str, Any]:
         "label_statistics": {},
         "auto_iterations": {},
         "wall_seconds": sum(r["wall_seconds"] for r in results),
+        "data_differ": data_versions(results),
     }
+
+
+# The statistics of the labels themselves (core.augment.label_statistics); an iteration's
+# entry also holds diagnostics of the return model fitted to them, which differ by seed.
+_LABEL_SHAPE = ("mean", "min", "q05", "median", "q95", "max")
+
+
+def data_versions(results: list[dict[str, Any]]) -> str:
+    """Which dataset seeds of these runs of one dataset (run with the same settings) had
+    different data, as ``"data seed 0: 2 versions"``; ``""`` when none did.
+
+    Two signs are compared, each between the runs that have it: the data's
+    ``dataset_info.fingerprint`` (recorded since 2026-12-22) and the statistics of the
+    Monte-Carlo labels (iteration 0 of ``label_statistics``, in every run with an RvS or SB
+    column: their mean, quantiles and range, which equal data and equal label settings make
+    equal; not the diagnostics of the return model fitted to them)."""
+    prints: dict[int, set[Any]] = {}
+    labels: dict[int, set[Any]] = {}
+    for result in results:
+        info = result.get("dataset_info", {})
+        seed = result.get("data_seed", info.get("seed", 0))
+        if (fingerprint := info.get("fingerprint")) is not None:
+            prints.setdefault(seed, set()).add(fingerprint)
+        for per_iteration in result.get("label_statistics", {}).values():
+            if isinstance(per_iteration, list) and per_iteration:
+                monte_carlo = per_iteration[0]
+                if isinstance(monte_carlo, dict) and "mean" in monte_carlo:
+                    shape = tuple(monte_carlo.get(key) for key in _LABEL_SHAPE)
+                    labels.setdefault(seed, set()).add(shape)
+    versions = {
+        seed: max(len(prints.get(seed, ())), len(labels.get(seed, ())))
+        for seed in sorted(prints.keys() | labels.keys())
+    }
+    return ", ".join(f"data seed {seed}: {n} versions" for seed, n in versions.items() if n > 1)

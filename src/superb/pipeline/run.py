@@ -217,7 +217,8 @@ def _run_locked(
     spec, data = inputs.spec, inputs.data
     results = {
         "dataset": plan.dataset,
-        "dataset_info": dict(data.metadata),
+        "dataset_info": {**data.metadata, "fingerprint": data.fingerprint()},
+        "data_seed": plan.data_seed,
         "score": spec.score if spec is not None else None,
         "evaluated": spec is not None and spec.env is not None,
         "columns": [c.key for c in cols],
