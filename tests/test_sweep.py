@@ -189,6 +189,7 @@ ROOT = Path(__file__).resolve().parents[1]
         ("antmaze-baselines", 3),
         ("gym-table1", 6 * 3),
         ("gym-baselines", 3),
+        ("gym-time-dt", 3),
         ("pointmaze-table1", 3),
         ("heldout", 9 * 3 * 3),
         ("iterations", 10 * 3 + 10 * 1),
@@ -610,21 +611,33 @@ def test_a_target_field_one_column_reads_is_in_the_digest_of_runs_with_that_colu
     assert with_column != changed
 
 
-@pytest.mark.parametrize("family", ["antmaze", "gym"])
-def test_the_baselines_are_the_tables_seeds_other_columns(tmp_path: Path, family: str) -> None:
-    """experiments/<family>-baselines.toml's trials pool with <family>-table1.toml's of the
-    same dataset and seed (`superb report --pool`): the settings differ in their columns only."""
+@pytest.mark.parametrize(
+    ("table_spec", "extra_spec"),
+    [
+        ("antmaze-table1", "antmaze-baselines"),
+        ("gym-table1", "gym-baselines"),
+        ("gym-time", "gym-time-dt"),
+    ],
+)
+def test_the_baselines_are_the_tables_seeds_other_columns(
+    tmp_path: Path, table_spec: str, extra_spec: str
+) -> None:
+    """experiments/<extra_spec>.toml's trials pool with <table_spec>.toml's of the same
+    setting, dataset and seed (`superb report --pool`): the settings differ in their columns
+    only."""
     from superb.pipeline.job import make_job
     from superb.pipeline.report import _settings_difference
     from superb.pipeline.rundir import run_settings
     from superb.pipeline.sweep_spec import load_spec
 
-    table = load_spec(ROOT / "experiments" / f"{family}-table1.toml", tmp_path / "t").trials
-    extra = load_spec(ROOT / "experiments" / f"{family}-baselines.toml", tmp_path / "b").trials
+    table = load_spec(ROOT / "experiments" / f"{table_spec}.toml", tmp_path / "t").trials
+    extra = load_spec(ROOT / "experiments" / f"{extra_spec}.toml", tmp_path / "b").trials
+
+    def where(t):
+        return t.setting, t.options.dataset, t.seed
+
     for trial in extra:
-        (same,) = [
-            t for t in table if (t.options.dataset, t.seed) == (trial.options.dataset, trial.seed)
-        ]
+        (same,) = [t for t in table if where(t) == where(trial)]
         settings = [run_settings(*make_job(t.options)) for t in (same, trial)]
         assert _settings_difference(*settings) is None
         assert not set(settings[0]["plan"]["methods"]) & set(settings[1]["plan"]["methods"])
