@@ -184,7 +184,8 @@ def test_medium_expert_is_the_two_sets_complete_episodes(tmp_path, monkeypatch) 
 
 def test_behaviour_run_finds_its_medium_policy_and_resumes_exactly(tmp_path, monkeypatch):
     """The medium policy is the first evaluation at the threshold (read back from the log);
-    medium-replay is the buffer up to it; a run killed after a checkpoint ends with the
+    medium-replay is the buffer up to it; a run killed after a checkpoint, or stopped at its
+    medium policy (``until_medium``, between scheduled checkpoints), ends with the
     uninterrupted run's expert."""
     from superb.common.checkpoint import load_checkpoint
     from superb.data.generators.gym_policy import medium_replay_data
@@ -192,7 +193,7 @@ def test_behaviour_run_finds_its_medium_policy_and_resumes_exactly(tmp_path, mon
     from superb.pipeline.online_sac import OnlinePlan, read_log
 
     plan = OnlinePlan(
-        steps=900, seed_steps=300, chunk=150, checkpoint_every=300, eval_every=300, eval_steps=1
+        steps=900, seed_steps=300, chunk=150, checkpoint_every=600, eval_every=300, eval_steps=1
     )
     manifest = train_behaviour(tmp_path / "a", "hopper", plan, TINY, medium_score=0.5)
     evals = [r for r in read_log(tmp_path / "a") if r["kind"] == "eval"]
@@ -258,6 +259,27 @@ def test_behaviour_run_finds_its_medium_policy_and_resumes_exactly(tmp_path, mon
     a, _ = load_checkpoint(tmp_path / "a" / "expert.msgpack")
     b, _ = load_checkpoint(tmp_path / "b" / "expert.msgpack")
     assert_same_leaves(a, b)
+    # stopped at the medium policy: a checkpoint there, no expert, the same medium-replay;
+    # asked again it trains nothing more; without the flag it ends as the uninterrupted run
+    stopped = train_behaviour(
+        tmp_path / "u", "hopper", plan, TINY, medium_score=0.5, until_medium=True
+    )
+    assert stopped["stopped_at_medium"] and stopped["environment_steps"] == first["step"]
+    assert stopped["medium"]["step"] == first["step"]
+    assert not (tmp_path / "u" / "expert.msgpack").exists()
+    for key, values in medium_replay_data(tmp_path / "u").items():
+        np.testing.assert_array_equal(values, replay[key])
+    again = train_behaviour(
+        tmp_path / "u", "hopper", plan, TINY, medium_score=0.5, until_medium=True
+    )
+    assert again["environment_steps"] == first["step"]
+    assert len(read_log(tmp_path / "u")) == len(
+        [r for r in read_log(tmp_path / "a") if r["step"] <= first["step"]]
+    )
+    finished = train_behaviour(tmp_path / "u", "hopper", plan, TINY, medium_score=0.5)
+    assert not finished["stopped_at_medium"] and finished["environment_steps"] == plan.steps
+    u, _ = load_checkpoint(tmp_path / "u" / "expert.msgpack")
+    assert_same_leaves(a, u)
     # a finished shorter run continued to more steps ends as the run asked for them at once
     shorter = OnlinePlan(**{**plan.__dict__, "steps": 600})
     train_behaviour(tmp_path / "c", "hopper", shorter, TINY, medium_score=0.5)

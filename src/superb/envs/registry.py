@@ -172,8 +172,8 @@ def _gym_replay_generator(
         raise DataError(
             "medium.json",
             f"no training run with a medium policy here; make one with 'superb data "
-            f"train-behaviour {env} --seed {seed}' (it stops being needed once it has passed "
-            "its medium point and the next checkpoint)",
+            f"train-behaviour {env} --seed {seed} --until-medium' (it stops at the medium "
+            "policy, with the buffer up to it)",
             str(folder),
         )
     return medium_replay_data(folder, limit=num_transitions)

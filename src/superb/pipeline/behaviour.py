@@ -204,11 +204,15 @@ def train_behaviour(
     config: sac.SACConfig = BEHAVIOUR_SAC,
     *,
     medium_score: float | None = None,
+    until_medium: bool = False,
     command: str = "",
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train (or continue) SAC on D4RL v2's ``env`` in ``out``; the manifest (module
-    docstring for the files). ``medium_score`` defaults to :data:`MEDIUM_SCORES`."""
+    docstring for the files). ``medium_score`` defaults to :data:`MEDIUM_SCORES`.
+    ``until_medium`` stops the run as soon as it has its medium policy, with a checkpoint
+    there (``medium-replay`` reads its buffer); the same call without it continues to
+    ``plan.steps`` and the expert, ending as a run never stopped."""
     medium_score = MEDIUM_SCORES[env] if medium_score is None else float(medium_score)
     task = GymTask(env, seed=plan.seed)
     (out / "policies").mkdir(parents=True, exist_ok=True)
@@ -231,10 +235,13 @@ def train_behaviour(
         evaluate,
         name=f"{env} SAC",
         extra_settings={"env": {"name": env}},
+        stop=(lambda step: (out / "medium.json").exists()) if until_medium else None,
         progress=progress,
     )
     task.close()
-    save_policy(out / "expert.msgpack", state, config, env=env, step=plan.steps)
+    steps_done = json.loads((out / "progress.json").read_text())["step"]
+    if steps_done == plan.steps:
+        save_policy(out / "expert.msgpack", state, config, env=env, step=plan.steps)
     evals = [r for r in read_log(out) if r["kind"] == "eval"]
     manifest = {
         "command": command,
@@ -242,7 +249,8 @@ def train_behaviour(
         "seed": plan.seed,
         "plan": plan.__dict__,
         "sac": config.to_json(),
-        "environment_steps": plan.steps,
+        "environment_steps": steps_done,
+        "stopped_at_medium": steps_done < plan.steps,
         "wall_seconds": round(wall, 1),
         "medium": select_medium(out, medium_score),
         "final": evals[-1] if evals else None,

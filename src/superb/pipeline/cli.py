@@ -570,6 +570,14 @@ def data_train_behaviour(
             "of D4RL's own ENV-medium-v2 file (hopper 44.3, halfcheetah 40.7, walker2d 62.1)."
         ),
     ] = None,
+    until_medium: Annotated[
+        bool,
+        typer.Option(
+            "--until-medium",
+            help="Stop once the medium policy is found (enough for ENV-medium-replay); the "
+            "same command without it continues to the expert.",
+        ),
+    ] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ) -> None:
     """Train a Gym behaviour policy with SAC by D4RL's procedure: the medium policy (the first
@@ -591,6 +599,7 @@ def data_train_behaviour(
         env,
         behaviour_plan(steps, seed),
         medium_score=medium_score,
+        until_medium=until_medium,
         command=command,
         progress=not quiet,
     )
@@ -605,6 +614,11 @@ def data_train_behaviour(
         f"{out}: {manifest['environment_steps']:,} steps in {manifest['wall_seconds']:.0f} s; "
         f"{found}; final score {final.get('score_sampled', float('nan')):.1f} (sampled), "
         f"{final.get('score_mean_action', float('nan')):.1f} (mean action)"
+        + (
+            "; stopped at the medium policy (--until-medium)"
+            if manifest["stopped_at_medium"]
+            else ""
+        )
     )
 
 

@@ -178,12 +178,16 @@ def train_online(
     *,
     name: str,
     extra_settings: dict[str, Any] | None = None,
+    stop: Callable[[int], bool] | None = None,
     progress: bool = True,
 ) -> tuple[sac.TrainState, float]:
     """Train (or continue) SAC on ``env`` in ``out``; the final state and the wall seconds
     (over all attempts). ``evaluate(state, step)`` runs every ``plan.eval_every`` steps and at
     the end; its dict goes to the log. ``extra_settings`` joins the settings a continued run
-    must match (e.g. the env's name)."""
+    must match (e.g. the env's name). ``stop(step)``, asked after each chunk (and before the
+    first, on a continued run), ends the run early with a checkpoint at that step: the run
+    continued from there by the same call without ``stop`` ends as the uninterrupted one (a
+    checkpoint reads the state, it changes nothing)."""
     out.mkdir(parents=True, exist_ok=True)
     state = sac.create(config, env.obs_dim, env.action_dim, plan.seed)
     # JSON round trip: the settings compare equal to what a checkpoint stored
@@ -211,7 +215,8 @@ def train_online(
     if progress:
         bar = progress_bar(total=plan.steps, initial=run["step"], desc=name, unit="step")
     buffer = run["buffer"]
-    while run["step"] < plan.steps:
+    stopped = stop is not None and run["step"] > 0 and stop(run["step"])
+    while run["step"] < plan.steps and not stopped:
         for _ in range(min(plan.chunk, plan.steps - run["step"])):
             t, obs = run["step"], run["obs"]
             if t < plan.seed_steps:
@@ -247,7 +252,8 @@ def train_online(
         if step % plan.eval_every == 0 or step == plan.steps:
             wall = round(previous_wall + time.perf_counter() - start, 1)
             _log(out, {"kind": "eval", "step": step, "wall_seconds": wall, **evaluate(state, step)})
-        if step % plan.checkpoint_every == 0 or step == plan.steps:
+        stopped = stop is not None and step < plan.steps and stop(step)
+        if step % plan.checkpoint_every == 0 or step == plan.steps or stopped:
             _save(out, run, state, env)
             wall = previous_wall + time.perf_counter() - start
             write_text(out / "progress.json", json.dumps({"step": step, "wall_seconds": wall}))
