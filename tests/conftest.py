@@ -63,6 +63,25 @@ def train_killed_then_resumed(monkeypatch: pytest.MonkeyPatch, train, kill_at: i
     train()
 
 
+def train_killed_between_checkpoints(monkeypatch: pytest.MonkeyPatch, train, kill_at: int) -> None:
+    """Run ``train()`` (an online SAC run) until it has logged step ``kill_at`` (past a
+    checkpoint, before the next), kill it there, then run ``train()`` again to continue it."""
+    import superb.pipeline.online_sac as online_sac
+
+    log = online_sac._log
+
+    def killed(out, record):
+        log(out, record)
+        if record["step"] == kill_at:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(online_sac, "_log", killed)
+    with pytest.raises(KeyboardInterrupt):
+        train()
+    monkeypatch.setattr(online_sac, "_log", log)
+    train()
+
+
 def assert_same_leaves(a, b) -> None:
     """Two parameter trees hold bit-identical arrays."""
     import jax

@@ -15,7 +15,7 @@ from scipy.stats import norm
 
 from superb.agents.sac import SACConfig, create
 from superb.errors import DataError
-from tests.conftest import assert_same_leaves, train_killed_then_resumed
+from tests.conftest import assert_same_leaves, train_killed_between_checkpoints
 
 TINY = SACConfig(hidden=(16,), batch_size=32, learning_rate=3e-4, target_entropy_scale=1.0)
 
@@ -251,14 +251,19 @@ def test_behaviour_run_finds_its_medium_policy_and_resumes_exactly(tmp_path, mon
     assert select_medium(tmp_path / "a", 1e9) is None
     assert not (tmp_path / "a" / "medium.msgpack").exists()
 
-    train_killed_then_resumed(
+    # killed a chunk past its checkpoint at 600: it continues from 600, and its log keeps
+    # no record of the chunk it lost (every step once, as the uninterrupted run's)
+    train_killed_between_checkpoints(
         monkeypatch,
         lambda: train_behaviour(tmp_path / "b", "hopper", plan, TINY, medium_score=0.5),
-        kill_at=600,
+        kill_at=750,
     )
     a, _ = load_checkpoint(tmp_path / "a" / "expert.msgpack")
     b, _ = load_checkpoint(tmp_path / "b" / "expert.msgpack")
     assert_same_leaves(a, b)
+    assert [(r["kind"], r["step"]) for r in read_log(tmp_path / "b")] == [
+        (r["kind"], r["step"]) for r in read_log(tmp_path / "a")
+    ]
     # stopped at the medium policy: a checkpoint there, no expert, the same medium-replay;
     # asked again it trains nothing more; without the flag it ends as the uninterrupted run
     stopped = train_behaviour(

@@ -21,10 +21,11 @@ Files in the output folder::
     progress.json       step and wall time at the last checkpoint
 
 A killed run continues from its last checkpoint with the same command: the policy, critics,
-optimiser states, buffer, generators and the env's state are restored, and the run ends with
-the uninterrupted run's parameters. A run may also continue with more ``steps`` than it was
-begun with (every other setting the same): it then ends as a run asked for that many steps
-from the start.
+optimiser states, buffer, generators and the env's state are restored (the log loses what was
+logged after that checkpoint, which the continuation logs again), and the run ends with the
+uninterrupted run's parameters and log steps. A run may also continue with more ``steps``
+than it was begun with (every other setting the same): it then ends as a run asked for that
+many steps from the start.
 """
 
 from __future__ import annotations
@@ -169,6 +170,15 @@ def read_log(out: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
+def _trim_log(out: Path, step: int) -> None:
+    """Drop the records past ``step`` from ``out/log.jsonl``: a run killed between checkpoints
+    logged chunks its continuation (from the checkpoint at ``step``) logs again."""
+    records = read_log(out)
+    kept = [r for r in records if r["step"] <= step]
+    if len(kept) < len(records):
+        write_text(out / "log.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
+
+
 def train_online(
     out: Path,
     plan: OnlinePlan,
@@ -205,6 +215,7 @@ def train_online(
         for key, values in restored.pop("loaded").items():
             run["buffer"][key][: len(values)] = values
         run.update(restored)
+        _trim_log(out, run["step"])
         if (out / "progress.json").exists():
             previous_wall = json.loads((out / "progress.json").read_text())["wall_seconds"]
     else:
