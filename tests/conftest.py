@@ -44,42 +44,38 @@ def invoke(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     return out
 
 
-def train_killed_then_resumed(monkeypatch: pytest.MonkeyPatch, train, kill_at: int) -> None:
-    """Run ``train()`` (an online SAC run) until its checkpoint at step ``kill_at`` is written,
-    kill it there (KeyboardInterrupt), then run ``train()`` again to continue it."""
+def _killed_inside(monkeypatch: pytest.MonkeyPatch, train, name: str, step_of) -> None:
+    """Run ``train()`` (an online SAC run) with ``online_sac.<name>`` raising
+    KeyboardInterrupt right after the call ``step_of(args)`` says was at the kill step (True),
+    then run ``train()`` again, unpatched, to continue it."""
     import superb.pipeline.online_sac as online_sac
 
-    save = online_sac._save
+    original = getattr(online_sac, name)
 
-    def killed(out, run, state, env):
-        save(out, run, state, env)
-        if run["step"] == kill_at:
+    def killed(*args):
+        original(*args)
+        if step_of(args):
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(online_sac, "_save", killed)
+    monkeypatch.setattr(online_sac, name, killed)
     with pytest.raises(KeyboardInterrupt):
         train()
-    monkeypatch.setattr(online_sac, "_save", save)
+    monkeypatch.setattr(online_sac, name, original)
     train()
+
+
+def train_killed_then_resumed(monkeypatch: pytest.MonkeyPatch, train, kill_at: int) -> None:
+    """Run ``train()`` until its checkpoint at step ``kill_at`` is written, kill it there,
+    then continue it with ``train()``."""
+    # _save(out, run, state, env)
+    _killed_inside(monkeypatch, train, "_save", lambda args: args[1]["step"] == kill_at)
 
 
 def train_killed_between_checkpoints(monkeypatch: pytest.MonkeyPatch, train, kill_at: int) -> None:
-    """Run ``train()`` (an online SAC run) until it has logged step ``kill_at`` (past a
-    checkpoint, before the next), kill it there, then run ``train()`` again to continue it."""
-    import superb.pipeline.online_sac as online_sac
-
-    log = online_sac._log
-
-    def killed(out, record):
-        log(out, record)
-        if record["step"] == kill_at:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(online_sac, "_log", killed)
-    with pytest.raises(KeyboardInterrupt):
-        train()
-    monkeypatch.setattr(online_sac, "_log", log)
-    train()
+    """Run ``train()`` until it has logged step ``kill_at`` (past a checkpoint, before the
+    next), kill it there, then continue it with ``train()``."""
+    # _log(out, record)
+    _killed_inside(monkeypatch, train, "_log", lambda args: args[1]["step"] == kill_at)
 
 
 def assert_same_leaves(a, b) -> None:
