@@ -21,15 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from superb.agents.dt import DTPolicy, load_dt
+from superb.agents.dt import DTModel, DTPolicy, load_dt
 from superb.pipeline.behaviour import GymTask
 
 FORWARD_VELOCITY = {"halfcheetah": 8, "hopper": 5, "walker2d": 8}  # index in the observation
 
 
-def probe(policy_path: Path, env: str, target: float, steps: int, start_seed: int) -> tuple:
+def probe(
+    model: DTModel, env: str, target: float, steps: int, start_seed: int
+) -> tuple[float, float, float]:
     """(mean |action| over steps 10.., forward velocity at the end, return) of one rollout."""
-    policy = DTPolicy(load_dt(policy_path), 1)
+    policy = DTPolicy(model, 1)
     task = GymTask(env, seed=start_seed)
     obs, total, to_go, sizes = task.reset(), 0.0, target, []
     for t in range(steps):
@@ -52,7 +54,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--start-seed", type=int, default=123)
     args = parser.parse_args(argv)
-    targets = [float(t) for t in args.targets.split(",")]
+    try:
+        targets = [float(t) for t in args.targets.split(",")]
+    except ValueError:
+        parser.error(f"--targets: {args.targets!r} is not a comma-separated list of numbers")
+    if args.steps <= 10:
+        parser.error(f"--steps: {args.steps} must be above 10 (actions are averaged from step 10)")
     print("| trial | target | mean abs action | forward velocity | return |")
     print("|---|---|---|---|---|")
     for trial in args.trials:
@@ -60,8 +67,9 @@ def main(argv: list[str] | None = None) -> int:
         if not found:
             print(f"{trial}: no seed-*/policy-{args.column}.msgpack", file=sys.stderr)
             return 1
+        model = load_dt(found[0])
         for target in targets:
-            size, velocity, total = probe(found[0], args.env, target, args.steps, args.start_seed)
+            size, velocity, total = probe(model, args.env, target, args.steps, args.start_seed)
             print(f"| {trial.name} | {target:,.0f} | {size:.3f} | {velocity:.2f} | {total:.1f} |")
     return 0
 

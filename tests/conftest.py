@@ -44,17 +44,18 @@ def invoke(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     return out
 
 
-def _killed_inside(monkeypatch: pytest.MonkeyPatch, train, name: str, step_of) -> None:
-    """Run ``train()`` (an online SAC run) with ``online_sac.<name>`` raising
-    KeyboardInterrupt right after the call ``step_of(args)`` says was at the kill step (True),
-    then run ``train()`` again, unpatched, to continue it."""
+def _killed_inside(monkeypatch: pytest.MonkeyPatch, train, name: str, kill_at: int) -> None:
+    """Run ``train()`` (an online SAC run) with ``online_sac.<name>`` (``_save(out, run, ...)``
+    or ``_log(out, record)``: both get the step in their second argument) raising
+    KeyboardInterrupt right after its call at step ``kill_at``, then run ``train()`` again,
+    unpatched, to continue it."""
     import superb.pipeline.online_sac as online_sac
 
     original = getattr(online_sac, name)
 
-    def killed(*args):
-        original(*args)
-        if step_of(args):
+    def killed(out, at, *rest):
+        original(out, at, *rest)
+        if at["step"] == kill_at:
             raise KeyboardInterrupt
 
     monkeypatch.setattr(online_sac, name, killed)
@@ -67,15 +68,13 @@ def _killed_inside(monkeypatch: pytest.MonkeyPatch, train, name: str, step_of) -
 def train_killed_then_resumed(monkeypatch: pytest.MonkeyPatch, train, kill_at: int) -> None:
     """Run ``train()`` until its checkpoint at step ``kill_at`` is written, kill it there,
     then continue it with ``train()``."""
-    # _save(out, run, state, env)
-    _killed_inside(monkeypatch, train, "_save", lambda args: args[1]["step"] == kill_at)
+    _killed_inside(monkeypatch, train, "_save", kill_at)
 
 
 def train_killed_between_checkpoints(monkeypatch: pytest.MonkeyPatch, train, kill_at: int) -> None:
     """Run ``train()`` until it has logged step ``kill_at`` (past a checkpoint, before the
     next), kill it there, then continue it with ``train()``."""
-    # _log(out, record)
-    _killed_inside(monkeypatch, train, "_log", lambda args: args[1]["step"] == kill_at)
+    _killed_inside(monkeypatch, train, "_log", kill_at)
 
 
 def assert_same_leaves(a, b) -> None:
