@@ -1,0 +1,117 @@
+"""Can a DT's own predictions, offline, tell which target return makes it act like the data's
+best episodes? (issue 16: the target rule that reads the policy)
+
+For each target ``G`` of a grid, feeds a trained DT the first ``context`` steps of the
+dataset's ``--best`` highest-return episodes, with return-to-go tokens ``G - (reward so
+far)`` and the episodes' own states and actions (teacher forcing), and prints how far its
+predicted actions are from the episodes' (mean squared error at the first step, where the
+model has seen nothing but the start state and ``G``, and over all ``context`` steps) and the
+predicted first action's mean size. A target at which the model "stands still" in the
+simulator (``experiments/dt_target_modes.py``) should show a first action far smaller than
+the best episodes'. Nothing here touches the simulator.
+
+    .venv/bin/python experiments/dt_target_match.py \\
+        experiments/gym-baselines/sweep/runs/default/halfcheetah-medium-replay/data0-seed0 \\
+        --dataset halfcheetah-medium-replay --targets 0,2500,5000,6000,8000,9356,12000
+
+It reads ``seed-*/policy-COLUMN.msgpack``, which stays on the machine that ran the trial.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from superb.agents.dt import DTModel, load_dt, predict_actions
+from superb.envs.datasets import load
+
+
+def best_episode_windows(
+    observations: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    episode_starts: np.ndarray,
+    best: int,
+    length: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(states, actions, reward so far before each step, returns) of the first ``length``
+    steps of the ``best`` highest-return episodes at least that long (``episode_starts``:
+    the first step of each episode, as :class:`superb.data.trajectories.Trajectories`)."""
+    starts = np.asarray(episode_starts)
+    ends = np.append(starts[1:], len(rewards))
+    returns = np.add.reduceat(rewards, starts)
+    long_enough = np.flatnonzero(ends - starts >= length)
+    chosen = long_enough[np.argsort(-returns[long_enough], kind="stable")[:best]]
+    steps = starts[chosen][:, None] + np.arange(length)
+    so_far = np.cumsum(rewards[steps], axis=1) - rewards[steps]
+    return observations[steps], actions[steps], so_far, returns[chosen]
+
+
+def match_table(
+    model: DTModel, windows: tuple[np.ndarray, ...], targets: list[float]
+) -> list[tuple[float, float, float, float]]:
+    """Per target: (first-step MSE, all-steps MSE, mean |first predicted action|, mean |first
+    data action|)."""
+    states, actions, so_far, _ = windows
+    count, length = so_far.shape
+    timesteps = np.broadcast_to(np.arange(length), (count, length))
+    mask = np.ones((count, length), bool)
+    rows = []
+    for target in targets:
+        predicted = predict_actions(model, target - so_far, states, actions, timesteps, mask)
+        error = ((predicted - actions) ** 2).mean(axis=2)
+        rows.append(
+            (
+                float(error[:, 0].mean()),
+                float(error.mean()),
+                float(np.abs(predicted[:, 0]).mean()),
+                float(np.abs(actions[:, 0]).mean()),
+            )
+        )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("trials", nargs="+", type=Path, help="trial folders (data*-seed*)")
+    parser.add_argument("--dataset", required=True, help="the trials' dataset name or file")
+    parser.add_argument("--column", default="dt-sb2")
+    parser.add_argument("--targets", default="0,2500,5000,8000,12000")
+    parser.add_argument("--best", type=int, default=10, help="episodes of highest return")
+    args = parser.parse_args(argv)
+    try:
+        targets = [float(t) for t in args.targets.split(",")]
+    except ValueError:
+        parser.error(f"--targets: {args.targets!r} is not a comma-separated list of numbers")
+    data, _ = load(args.dataset, progress=False)
+    print("| trial | column | target | MSE step 0 | MSE steps 0..K-1 | abs action step 0 (data) |")
+    print("|---|---|---|---|---|---|")
+    for trial in args.trials:
+        found = sorted(trial.glob(f"seed-*/policy-{args.column}.msgpack"))
+        if not found:
+            print(f"{trial}: no seed-*/policy-{args.column}.msgpack", file=sys.stderr)
+            return 1
+        model = load_dt(found[0])
+        windows = best_episode_windows(
+            data.observations,
+            data.actions,
+            data.rewards,
+            data.episode_starts,
+            args.best,
+            model.config.context,
+        )
+        for target, (first, every, size, data_size) in zip(
+            targets, match_table(model, windows, targets), strict=True
+        ):
+            print(
+                f"| {trial.name} | {args.column} | {target:,.0f} | {first:.4f} | {every:.4f} "
+                f"| {size:.3f} ({data_size:.3f}) |"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
