@@ -39,9 +39,10 @@ def best_episode_windows(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(states, actions, reward so far before each step, returns) of the first ``length``
     steps of the ``best`` highest-return episodes at least that long (``episode_starts``:
-    the first step of each episode, as :class:`superb.data.trajectories.Trajectories`)."""
-    starts = np.asarray(episode_starts)
-    ends = np.append(starts[1:], len(rewards))
+    each episode's first step, then the number of steps, as
+    :class:`superb.data.trajectories.Trajectories`)."""
+    bounds = np.asarray(episode_starts)
+    starts, ends = bounds[:-1], bounds[1:]
     returns = np.add.reduceat(rewards, starts)
     long_enough = np.flatnonzero(ends - starts >= length)
     chosen = long_enough[np.argsort(-returns[long_enough], kind="stable")[:best]]

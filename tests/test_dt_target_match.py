@@ -17,7 +17,7 @@ def test_best_episode_windows_picks_the_highest_returns_long_enough() -> None:
     rewards = np.concatenate(
         [np.full(3, 10.0), np.arange(1.0, 6.0), np.full(4, 0.5), np.full(6, 2.0)]
     )
-    starts = np.array([0, 3, 8, 12])
+    starts = np.array([0, 3, 8, 12, 18])  # with the end, as Trajectories.episode_starts
     observations = np.arange(18, dtype=np.float32)[:, None] * np.ones((1, 2), np.float32)
     actions = -observations[:, :1]
     assert sum(lengths) == len(rewards) == len(observations)
