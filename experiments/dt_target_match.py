@@ -8,7 +8,10 @@ predicted actions are from the episodes' (mean squared error at the first step, 
 model has seen nothing but the start state and ``G``, and over all ``context`` steps) and the
 predicted first action's mean size. A target at which the model "stands still" in the
 simulator (``experiments/dt_target_modes.py``) should show a first action far smaller than
-the best episodes'. Nothing here touches the simulator.
+the best episodes'. Nothing here touches the simulator. The return-to-go decrements by the
+stored rewards, as the evaluator does for undiscounted labels of unchanged rewards (the Gym
+presets); on discounted or transformed labels (the mazes) only the first step's numbers are
+on the labels' scale.
 
     .venv/bin/python experiments/dt_target_match.py \\
         experiments/gym-baselines/sweep/runs/default/halfcheetah-medium-replay/data0-seed0 \\
