@@ -27,9 +27,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from dt_target_modes import parse_targets, trial_dt
 
-from superb.agents.dt import DTModel, load_dt, predict_actions
+from superb.agents.dt import DTModel, predict_actions
 from superb.envs.datasets import load
+from superb.errors import SuperbError
 
 
 def best_episode_windows(
@@ -43,11 +45,13 @@ def best_episode_windows(
     """(states, actions, reward so far before each step, returns) of the first ``length``
     steps of the ``best`` highest-return episodes at least that long (``episode_starts``:
     each episode's first step, then the number of steps, as
-    :class:`superb.data.trajectories.Trajectories`)."""
+    :class:`superb.data.trajectories.Trajectories`). A one-line error when none is."""
     bounds = np.asarray(episode_starts)
     starts, ends = bounds[:-1], bounds[1:]
     returns = np.add.reduceat(rewards, starts)
     long_enough = np.flatnonzero(ends - starts >= length)
+    if long_enough.size == 0:
+        raise SuperbError(f"no episode of the dataset has the DT's {length} steps of context")
     chosen = long_enough[np.argsort(-returns[long_enough], kind="stable")[:best]]
     steps = starts[chosen][:, None] + np.arange(length)
     so_far = np.cumsum(rewards[steps], axis=1) - rewards[steps]
@@ -56,9 +60,8 @@ def best_episode_windows(
 
 def match_table(
     model: DTModel, windows: tuple[np.ndarray, ...], targets: list[float]
-) -> list[tuple[float, float, float, float]]:
-    """Per target: (first-step MSE, all-steps MSE, mean |first predicted action|, mean |first
-    data action|)."""
+) -> list[tuple[float, float, float]]:
+    """Per target: (first-step MSE, all-steps MSE, mean |first predicted action|)."""
     states, actions, so_far, _ = windows
     count, length = so_far.shape
     timesteps = np.broadcast_to(np.arange(length), (count, length))
@@ -72,7 +75,6 @@ def match_table(
                 float(error[:, 0].mean()),
                 float(error.mean()),
                 float(np.abs(predicted[:, 0]).mean()),
-                float(np.abs(actions[:, 0]).mean()),
             )
         )
     return rows
@@ -86,34 +88,44 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--targets", default="0,2500,5000,8000,12000")
     parser.add_argument("--best", type=int, default=10, help="episodes of highest return")
     args = parser.parse_args(argv)
+    targets = parse_targets(parser, args.targets)
+    if args.best < 1:
+        parser.error(f"--best: {args.best} must be at least 1")
     try:
-        targets = [float(t) for t in args.targets.split(",")]
-    except ValueError:
-        parser.error(f"--targets: {args.targets!r} is not a comma-separated list of numbers")
-    data, _ = load(args.dataset, progress=False)
-    print("| trial | column | target | MSE step 0 | MSE steps 0..K-1 | abs action step 0 (data) |")
+        data, _ = load(args.dataset, progress=False)
+    except SuperbError as error:
+        print(f"--dataset {args.dataset}: {error}", file=sys.stderr)
+        return 1
+    print("| trial | column | target | MSE step 0 | MSE steps 0..K-1 | abs action step 0 |")
     print("|---|---|---|---|---|---|")
     for trial in args.trials:
-        found = sorted(trial.glob(f"seed-*/policy-{args.column}.msgpack"))
-        if not found:
-            print(f"{trial}: no seed-*/policy-{args.column}.msgpack", file=sys.stderr)
+        model = trial_dt(trial, args.column)
+        if model is None:
             return 1
-        model = load_dt(found[0])
-        windows = best_episode_windows(
-            data.observations,
-            data.actions,
-            data.rewards,
-            data.episode_starts,
-            args.best,
-            model.config.context,
-        )
-        for target, (first, every, size, data_size) in zip(
+        try:
+            windows = best_episode_windows(
+                data.observations,
+                data.actions,
+                data.rewards,
+                data.episode_starts,
+                args.best,
+                model.config.context,
+            )
+        except SuperbError as error:
+            print(f"{args.dataset}: {error}", file=sys.stderr)
+            return 1
+        for target, (first, every, size) in zip(
             targets, match_table(model, windows, targets), strict=True
         ):
             print(
                 f"| {trial.name} | {args.column} | {target:,.0f} | {first:.4f} | {every:.4f} "
-                f"| {size:.3f} ({data_size:.3f}) |"
+                f"| {size:.3f} |"
             )
+        _, actions, _, returns = windows
+        print(
+            f"\n{trial.name}: the {len(returns)} best episodes (returns {returns.min():,.0f} to "
+            f"{returns.max():,.0f}) open with mean abs action {np.abs(actions[:, 0]).mean():.3f}"
+        )
     return 0
 
 

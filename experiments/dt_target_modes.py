@@ -22,9 +22,32 @@ from pathlib import Path
 import numpy as np
 
 from superb.agents.dt import DTModel, DTPolicy, load_dt
+from superb.errors import SuperbError
 from superb.pipeline.behaviour import GymTask
 
 FORWARD_VELOCITY = {"halfcheetah": 8, "hopper": 5, "walker2d": 8}  # index in the observation
+
+
+def parse_targets(parser: argparse.ArgumentParser, text: str) -> list[float]:
+    """``--targets``: a comma-separated list of numbers (a usage error otherwise)."""
+    try:
+        return [float(t) for t in text.split(",")]
+    except ValueError:
+        parser.error(f"--targets: {text!r} is not a comma-separated list of numbers")
+
+
+def trial_dt(trial: Path, column: str) -> DTModel | None:
+    """The DT of ``column`` a trial saved (``seed-*/policy-COLUMN.msgpack``); ``None``, with
+    a line on stderr, when there is none or it cannot be read."""
+    found = sorted(trial.glob(f"seed-*/policy-{column}.msgpack"))
+    if not found:
+        print(f"{trial}: no seed-*/policy-{column}.msgpack", file=sys.stderr)
+        return None
+    try:
+        return load_dt(found[0])
+    except SuperbError as error:
+        print(error, file=sys.stderr)  # it names the file
+        return None
 
 
 def probe(
@@ -54,20 +77,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--start-seed", type=int, default=123)
     args = parser.parse_args(argv)
-    try:
-        targets = [float(t) for t in args.targets.split(",")]
-    except ValueError:
-        parser.error(f"--targets: {args.targets!r} is not a comma-separated list of numbers")
+    targets = parse_targets(parser, args.targets)
     if args.steps <= 10:
         parser.error(f"--steps: {args.steps} must be above 10 (actions are averaged from step 10)")
     print("| trial | target | mean abs action | forward velocity | return |")
     print("|---|---|---|---|---|")
     for trial in args.trials:
-        found = sorted(trial.glob(f"seed-*/policy-{args.column}.msgpack"))
-        if not found:
-            print(f"{trial}: no seed-*/policy-{args.column}.msgpack", file=sys.stderr)
+        model = trial_dt(trial, args.column)
+        if model is None:
             return 1
-        model = load_dt(found[0])
         for target in targets:
             size, velocity, total = probe(model, args.env, target, args.steps, args.start_seed)
             print(f"| {trial.name} | {target:,.0f} | {size:.3f} | {velocity:.2f} | {total:.1f} |")

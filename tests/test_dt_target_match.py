@@ -3,16 +3,26 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 
+from superb.errors import SuperbError
 from tests.conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_best_episode_windows_picks_the_highest_returns_long_enough() -> None:
-    match = load_script(ROOT / "experiments" / "dt_target_match.py")
+def _script(monkeypatch: pytest.MonkeyPatch) -> Any:
+    monkeypatch.syspath_prepend(str(ROOT / "experiments"))  # it imports dt_target_modes
+    return load_script(ROOT / "experiments" / "dt_target_match.py")
+
+
+def test_best_episode_windows_picks_the_highest_returns_long_enough(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    match = _script(monkeypatch)
     lengths = [3, 5, 4, 6]  # the 3-step episode has the highest return but is too short
     rewards = np.concatenate(
         [np.full(3, 10.0), np.arange(1.0, 6.0), np.full(4, 0.5), np.full(6, 2.0)]
@@ -32,3 +42,15 @@ def test_best_episode_windows_picks_the_highest_returns_long_enough() -> None:
     np.testing.assert_array_equal(acts[:, :, 0], -states[:, :, 0])
     # reward received before each step: episode 1 earns 1, 2, 3, ...; episode 3 earns 2 a step
     np.testing.assert_array_equal(so_far, [[0, 1, 3, 6], [0, 2, 4, 6]])
+
+
+def test_best_episode_windows_refuses_data_without_a_long_enough_episode(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    match = _script(monkeypatch)
+    rewards = np.ones(7)
+    observations = np.zeros((7, 2), np.float32)
+    with pytest.raises(SuperbError, match="20 steps of context"):
+        match.best_episode_windows(
+            observations, observations[:, :1], rewards, np.array([0, 3, 7]), best=2, length=20
+        )
