@@ -18,6 +18,8 @@ on the labels' scale.
         --dataset halfcheetah-medium-replay --targets 0,2500,5000,6000,8000,9356,12000
 
 It reads ``seed-*/policy-COLUMN.msgpack``, which stays on the machine that ran the trial.
+The pipeline's rule built on this, ``targets.dt_rule=match`` / ``targets.dtsb_rule=match``
+(:mod:`superb.agents.dt_match`), supplies the functions used here.
 """
 
 from __future__ import annotations
@@ -29,55 +31,10 @@ from pathlib import Path
 import numpy as np
 from dt_target_modes import parse_targets, trial_dt
 
-from superb.agents.dt import DTModel, predict_actions
+from superb.agents.dt_match import action_errors, best_episode_windows, window_returns_to_go
+from superb.core.targets import TargetRule
 from superb.envs.datasets import load
 from superb.errors import SuperbError
-
-
-def best_episode_windows(
-    observations: np.ndarray,
-    actions: np.ndarray,
-    rewards: np.ndarray,
-    episode_starts: np.ndarray,
-    best: int,
-    length: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(states, actions, reward so far before each step, returns) of the first ``length``
-    steps of the ``best`` highest-return episodes at least that long (``episode_starts``:
-    each episode's first step, then the number of steps, as
-    :class:`superb.data.trajectories.Trajectories`). A one-line error when none is."""
-    bounds = np.asarray(episode_starts)
-    starts, ends = bounds[:-1], bounds[1:]
-    returns = np.add.reduceat(rewards, starts)
-    long_enough = np.flatnonzero(ends - starts >= length)
-    if long_enough.size == 0:
-        raise SuperbError(f"no episode of the dataset has the DT's {length} steps of context")
-    chosen = long_enough[np.argsort(-returns[long_enough], kind="stable")[:best]]
-    steps = starts[chosen][:, None] + np.arange(length)
-    so_far = np.cumsum(rewards[steps], axis=1) - rewards[steps]
-    return observations[steps], actions[steps], so_far, returns[chosen]
-
-
-def match_table(
-    model: DTModel, windows: tuple[np.ndarray, ...], targets: list[float]
-) -> list[tuple[float, float, float]]:
-    """Per target: (first-step MSE, all-steps MSE, mean |first predicted action|)."""
-    states, actions, so_far, _ = windows
-    count, length = so_far.shape
-    timesteps = np.broadcast_to(np.arange(length), (count, length))
-    mask = np.ones((count, length), bool)
-    rows = []
-    for target in targets:
-        predicted = predict_actions(model, target - so_far, states, actions, timesteps, mask)
-        error = ((predicted - actions) ** 2).mean(axis=2)
-        rows.append(
-            (
-                float(error[:, 0].mean()),
-                float(error.mean()),
-                float(np.abs(predicted[:, 0]).mean()),
-            )
-        )
-    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,17 +71,20 @@ def main(argv: list[str] | None = None) -> int:
         except SuperbError as error:
             print(f"{args.dataset}: {error}", file=sys.stderr)
             return 1
-        for target, (first, every, size) in zip(
-            targets, match_table(model, windows, targets), strict=True
-        ):
+        undiscounted = TargetRule("static")  # G - (reward so far), as the Gym presets' labels
+        for target in targets:
+            first, every, size = action_errors(
+                model, windows, window_returns_to_go(undiscounted, target, windows)
+            )
             print(
                 f"| {trial.name} | {args.column} | {target:,.0f} | {first:.4f} | {every:.4f} "
                 f"| {size:.3f} |"
             )
-        _, actions, _, returns = windows
+        returns = windows.returns
         print(
             f"\n{trial.name}: the {len(returns)} best episodes (returns {returns.min():,.0f} to "
-            f"{returns.max():,.0f}) open with mean abs action {np.abs(actions[:, 0]).mean():.3f}"
+            f"{returns.max():,.0f}) open with mean abs action "
+            f"{np.abs(windows.actions[:, 0]).mean():.3f}"
         )
     return 0
 

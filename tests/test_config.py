@@ -84,6 +84,7 @@ def test_overrides() -> None:
         ("labels.end_rule=sometimes", "labels.end_rule must be one of"),
         ("labels.gamma=1.5", "labels.gamma must be in (0, 1]"),
         ("augment.aggregate=max", "augment.aggregate must be one of"),
+        ("targets.dtsb_rule=corl", "targets.dtsb_rule must be one of"),
         ("policy.conditioned=1", "policy.conditioned: expected true or false"),
         ("qrn", "is not of the form section.field=value"),
         ("seed.x=1", "unknown config field 'seed.x'"),

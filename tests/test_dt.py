@@ -655,3 +655,35 @@ def test_invalid_inference_inputs_raise_one_line(random_model: DTModel) -> None:
         _one_line(error)
     # a failed call leaves the windows untouched
     assert policy.last_window is None
+
+
+# ---------------------------------------------------------------------------- target matching
+
+
+def test_match_rule_finds_the_return_that_makes_the_dt_repeat_the_best_episodes(
+    toy_model: DTModel,
+) -> None:
+    """The toy's best episodes (SEQUENCE) were labelled with return 1 and the others (-0.5)
+    with 0: the start target at which the DT, teacher-forced on the best episodes' openings,
+    predicts their actions best must be near 1, and the error at 0 is the other behaviour's."""
+    from superb.agents.dt_match import (
+        best_episode_windows,
+        candidate_targets,
+        match_start_target,
+    )
+    from superb.core.targets import TargetRule
+
+    data, rtg = _toy_data()
+    windows = best_episode_windows(
+        data.observations, data.actions, data.rewards, data.episode_starts, 2, TOY.context
+    )
+    np.testing.assert_array_equal(windows.returns, [1.0, 1.0])  # the two best episodes
+    candidates = candidate_targets(rtg, points=9)  # 0, 0.25, ..., 2
+    found = match_start_target(toy_model, windows, TargetRule("static"), candidates)
+    assert 0.75 <= found.target <= 1.25, found
+    _, every_at_zero, size_at_zero = found.errors[0]
+    opening = SEQUENCE[: TOY.context]
+    # at 0 the DT acts as the -0.5 episodes: its error is theirs against the best ones'
+    assert every_at_zero == pytest.approx(((opening + 0.5) ** 2).mean(), rel=0.2)
+    assert size_at_zero == pytest.approx(0.5, abs=0.05)
+    assert min(every for _, every, _ in found.errors) < 0.01

@@ -135,3 +135,69 @@ def test_corl_targets_are_the_static_rule_from_corls_return(
     invoke(["evaluate", str(run_dir), "--quiet", "--out", str(tmp_path / "own.json")], capsys)
     own = json.loads((tmp_path / "own.json").read_text())["rows"][0]
     assert own["start_target"] == 3600.0  # the run's own rule, read from its config
+
+
+def test_match_rule_is_the_static_rule_from_the_target_the_dt_reads_best(
+    trained_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    """``targets.dt_rule=match`` / ``dtsb_rule=match``: each DT column is evaluated as the
+    static rule started, with nothing added, at the candidate target its trained DT reads
+    best on the data's best episodes (discounted, clipped labels here); the RvS columns keep
+    their rule."""
+    import numpy as np
+
+    from superb.agents.dt import load_dt
+    from superb.agents.dt_match import (
+        MATCH_EPISODES,
+        best_episode_windows,
+        candidate_targets,
+        match_start_target,
+    )
+    from superb.pipeline.columns import Column
+    from superb.pipeline.reevaluate import _labels_and_model
+    from superb.pipeline.run import prepare_inputs
+    from superb.pipeline.rundir import load_run_config
+    from superb.pipeline.stages import target_rule
+
+    monkeypatch.setenv("SUPERB_DATA", str(trained_run.parents[1] / "data"))
+    match = ["--set", "targets.dt_rule=match", "--set", "targets.dtsb_rule=match"]
+    out = tmp_path / "match.json"
+    invoke(
+        ["evaluate", str(trained_run), "--columns", "dt,dt-sb1,sb1", *match, "--quiet",
+         "--out", str(out)],
+        capsys,
+    )  # fmt: skip
+    rows = {row["column"]: row for row in json.loads(out.read_text())["rows"]}
+    records = json.loads((trained_run / "results.json").read_text())["records"]
+    assert rows["sb1"]["start_target"] == pytest.approx(records["sb1"][0]["last"]["start_target"])
+
+    plan, config = load_run_config(trained_run)
+    inputs = prepare_inputs(plan, config, progress=False, truth=False)
+    folder = trained_run / "seed-0"
+    for key in ("dt", "dt-sb1"):
+        column = Column.parse(key)
+        labels, model = _labels_and_model(folder, column)
+        dt_model = load_dt(folder / f"policy-{key}.msgpack")
+        static = target_rule(config.targets, inputs.setup, model, labels, static=True)
+        data = inputs.data
+        windows = best_episode_windows(
+            data.observations, data.actions, data.rewards, data.episode_starts,
+            MATCH_EPISODES, dt_model.config.context,
+        )  # fmt: skip
+        found = match_start_target(dt_model, windows, static, candidate_targets(labels))
+        assert found.target in candidate_targets(labels)
+        static_out = tmp_path / f"static-{key}.json"
+        invoke(
+            ["evaluate", str(trained_run), "--columns", key, "--set", "targets.rule=static",
+             "--set", f"targets.static_value={found.target!r}", "--set", "targets.delta=0",
+             "--quiet", "--out", str(static_out)],
+            capsys,
+        )  # fmt: skip
+        (static_row,) = json.loads(static_out.read_text())["rows"]
+        for measured in MEASURED:
+            a, b = rows[key][measured], static_row[measured]
+            if a is None or b is None:
+                assert a is b, (key, measured)
+            else:
+                assert a == pytest.approx(b, rel=1e-9), (key, measured)
+        assert np.isfinite(rows[key]["start_target"])

@@ -584,12 +584,13 @@ def test_a_trial_without_a_column_does_not_depend_on_that_columns_settings(
 
 
 @pytest.mark.parametrize(
-    ("field", "value", "column"), [("rvsr_fraction", 0.4, "rvsr"), ("dt_rule", "corl", "dt")]
+    ("field", "value", "column"),
+    [("rvsr_fraction", 0.4, "rvsr"), ("dt_rule", "corl", "dt"), ("dtsb_rule", "match", "dt-sb2")],
 )
 def test_a_target_field_one_column_reads_is_in_the_digest_of_runs_with_that_column(
     tmp_path: Path, field: str, value: object, column: str
 ) -> None:
-    """``targets.rvsr_fraction`` and ``targets.dt_rule`` steer one column's evaluation: a run
+    """``targets.rvsr_fraction``, ``dt_rule`` and ``dtsb_rule`` steer one column's evaluation: a run
     without that column computes the same with either value, a run with it does not."""
     import dataclasses
 

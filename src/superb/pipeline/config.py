@@ -72,7 +72,8 @@ __all__ = [
 ]
 
 TARGET_RULES: tuple[str, ...] = ("dynamic", "static")
-DT_TARGET_RULES: tuple[str, ...] = ("column", "corl")
+DT_TARGET_RULES: tuple[str, ...] = ("column", "corl", "match")
+DTSB_TARGET_RULES: tuple[str, ...] = ("column", "match")
 ACTION_CHOICES: tuple[str, ...] = ("mean", "sample")
 
 
@@ -158,12 +159,17 @@ class TargetConfig:
     rvsr_fraction: float = 1.0
     # The dt column's targets: "column", the rule above on the Monte-Carlo return model (as
     # RvS); "corl", CORL's fixed target return of the Gym env (superb.agents.dt
-    # CORL_TARGET_RETURNS) decremented by each reward. DT-SB(n) keeps SB(n)'s targets.
+    # CORL_TARGET_RETURNS) decremented by each reward; "match", the static rule from the
+    # start target at which the trained DT best repeats the openings of the data's best
+    # episodes (superb.agents.dt_match).
     dt_rule: str = "column"
+    # DT-SB(n)'s targets: "column", SB(n)'s (the rule above on its return model); "match".
+    dtsb_rule: str = "column"
 
     def __post_init__(self) -> None:
         _choice("targets", "rule", self.rule, TARGET_RULES)
         _choice("targets", "dt_rule", self.dt_rule, DT_TARGET_RULES)
+        _choice("targets", "dtsb_rule", self.dtsb_rule, DTSB_TARGET_RULES)
         if not (isinstance(self.rvsr_fraction, int | float) and math.isfinite(self.rvsr_fraction)):
             raise SuperbError(
                 f"targets.rvsr_fraction must be a finite number, got {self.rvsr_fraction!r}"

@@ -117,6 +117,7 @@ def _action_and_targets(
     from superb.envs.evaluate import NO_TARGETS
     from superb.pipeline.stages import (
         column_targets,
+        dt_column_targets,
         policy_actions,
         rvsr_labels_and_target,
         undiscounted_setup,
@@ -137,11 +138,15 @@ def _action_and_targets(
     elif column.needs_superb:
         labels, model = _labels_and_model(folder, column)
         setup = undiscounted_setup(inputs.data) if column.label_source else inputs.setup
-        targets = column_targets(config.targets, column, setup, model, labels, dataset)
-    if column.kind in ("dt", "dtsb"):
-        from superb.agents.dt import DTPolicy, load_dt
+        if column.kind in ("dt", "dtsb"):
+            from superb.agents.dt import DTPolicy, load_dt
 
-        return DTPolicy(load_dt(path), episodes), targets
+            dt_model = load_dt(path)
+            targets = dt_column_targets(
+                config.targets, column, setup, model, labels, dataset, dt_model, inputs.data
+            )
+            return DTPolicy(dt_model, episodes), targets
+        targets = column_targets(config.targets, column, setup, model, labels, dataset)
     from superb.agents.rvs import load_policy
 
     return policy_actions(actions, seed, column, load_policy(path)), targets

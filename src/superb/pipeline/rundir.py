@@ -71,7 +71,11 @@ def _digest(payload: dict[str, object]) -> str:
 # them, so a change to their settings (a new default) leaves its results valid.
 _COLUMN_SECTIONS = {"iql": ("iql",), "dt": ("dt", "dtsb"), "cql": ("cql",)}
 # Likewise single fields of shared sections that one column alone reads.
-_COLUMN_FIELDS = {("targets", "rvsr_fraction"): ("rvsr",), ("targets", "dt_rule"): ("dt",)}
+_COLUMN_FIELDS = {
+    ("targets", "rvsr_fraction"): ("rvsr",),
+    ("targets", "dt_rule"): ("dt",),
+    ("targets", "dtsb_rule"): ("dtsb",),
+}
 
 
 def run_settings(plan: RunPlan, config: SuperbConfig) -> dict[str, Any]:

@@ -374,17 +374,57 @@ def column_targets(
     return target_rule(cfg, setup, model, labels, static=column.variant == "static")
 
 
-def _run_targets(ctx: Context, column: Column, superb: SuperbResult) -> TargetRule:
-    """:func:`column_targets` of a column of this run, on its SUPERB run's labels and model."""
-    n = column.label_iteration
-    return column_targets(
-        ctx.config.targets,
-        column,
-        superb.setup,
-        superb.models[n],
-        superb.labels[n],
-        ctx.plan.dataset,
+def matches_dt_targets(cfg: TargetConfig, column: Column) -> bool:
+    """Whether ``column`` starts from the target its trained DT reads as the best episodes'
+    (``targets.dt_rule=match`` for ``dt``, ``targets.dtsb_rule=match`` for ``dt-sbN``)."""
+    return (column.kind == "dt" and cfg.dt_rule == "match") or (
+        column.kind == "dtsb" and cfg.dtsb_rule == "match"
     )
+
+
+def dt_column_targets(
+    cfg: TargetConfig,
+    column: Column,
+    setup: LabelSetup,
+    model: Any,
+    labels: np.ndarray,
+    dataset: str,
+    dt_model: Any,
+    data: Any,  # Trajectories
+) -> TargetRule:
+    """A DT column's target rule: :func:`column_targets`, or under the match rule
+    (:func:`matches_dt_targets`) the static rule started at the candidate target at which
+    ``dt_model`` best repeats the openings of ``data``'s best episodes
+    (:mod:`superb.agents.dt_match`)."""
+    if not matches_dt_targets(cfg, column):
+        return column_targets(cfg, column, setup, model, labels, dataset)
+    from superb.agents import dt_match
+
+    static = target_rule(cfg, setup, model, labels, static=True)
+    windows = dt_match.best_episode_windows(
+        data.observations,
+        data.actions,
+        data.rewards,
+        data.episode_starts,
+        dt_match.MATCH_EPISODES,
+        dt_model.config.context,
+    )
+    found = dt_match.match_start_target(
+        dt_model, windows, static, dt_match.candidate_targets(labels)
+    )
+    return replace(static, value=found.target)
+
+
+def _run_targets(
+    ctx: Context, column: Column, superb: SuperbResult, dt_model: Any = None
+) -> TargetRule:
+    """The target rule of a column of this run, on its SUPERB run's labels and model
+    (:func:`dt_column_targets` for a DT column, given its trained ``dt_model``)."""
+    n = column.label_iteration
+    args = (ctx.config.targets, column, superb.setup, superb.models[n], superb.labels[n])
+    if dt_model is not None:
+        return dt_column_targets(*args, ctx.plan.dataset, dt_model, ctx.data)
+    return column_targets(*args, ctx.plan.dataset)
 
 
 def _corl_target_return(dataset: str) -> float:
@@ -585,7 +625,8 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     """Train a Decision Transformer column: ``dt`` on the Monte-Carlo labels, ``dt-sbN`` on
     SB(N)'s, each evaluated with the target rule of the RvS column on the same labels (the
     dynamic targets of that iteration's return model, or the static rule; ``dt`` under
-    ``targets.dt_rule=corl`` from CORL's fixed return, :func:`column_targets`). DT's actions are
+    ``targets.dt_rule=corl`` from CORL's fixed return; under the match rules from the target
+    the trained DT reads best, :func:`dt_column_targets`). DT's actions are
     deterministic (its tanh head; ``evaluation.actions`` does not apply), and it is evaluated
     once, after its last update (``--eval-every`` counts RvS epochs)."""
     from superb.agents.dt import DTPolicy, load_dt, save_dt, train_dt
@@ -607,7 +648,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     )
     evaluations: list[dict[str, Any]] = []
     if (evaluate := _evaluator(ctx, seed)) is not None:
-        targets = _run_targets(ctx, column, superb)
+        targets = _run_targets(ctx, column, superb, model)
         summary = evaluate(DTPolicy(model, ctx.plan.eval_episodes), targets)
         record = {"seed": seed, "column": column.key, "epoch": ctx.config.dt.steps, **summary}
         evaluations.append(record)
