@@ -71,3 +71,27 @@ def test_discounted_tokens_follow_the_static_rule_with_its_transform_and_clippin
 def test_candidate_targets_reach_one_label_range_past_the_largest_label() -> None:
     got = candidate_targets(np.array([-2.0, 5.0, 8.0]), points=6)
     np.testing.assert_allclose(got, [-2, 2, 6, 10, 14, 18])
+
+
+def test_a_run_with_the_match_rule_is_refused_up_front_without_a_long_enough_episode() -> None:
+    from superb.data import Trajectories
+    from superb.pipeline.columns import Column
+    from superb.pipeline.config import TargetConfig
+    from superb.pipeline.stages import check_dt_match
+
+    data = Trajectories.from_arrays(
+        observations=np.zeros((12, 2)),
+        actions=np.zeros((12, 1)),
+        rewards=np.ones(12),
+        episode_starts=np.array([0, 5, 12]),
+    )
+    columns = [Column.parse("rvs"), Column.parse("dt"), Column.parse("dt-sb1")]
+    check_dt_match(TargetConfig(), columns, data, context=20)  # the default rules read none
+    check_dt_match(TargetConfig(dtsb_rule="match"), columns, data, context=7)  # 7 steps: fine
+    with pytest.raises(SuperbError) as info:
+        check_dt_match(TargetConfig(dtsb_rule="match"), columns, data, context=20)
+    message = str(info.value)
+    assert message.startswith("targets.dtsb_rule=match (dt-sb1): no episode")
+    assert "\n" not in message
+    with pytest.raises(SuperbError, match=r"^targets.dt_rule=match \(dt\): "):
+        check_dt_match(TargetConfig(dt_rule="match"), columns, data, context=8)

@@ -44,6 +44,7 @@ from superb.pipeline.plan import RunPlan
 from superb.pipeline.rundir import run_lock, save_run_config
 from superb.pipeline.stages import (
     Context,
+    check_dt_match,
     check_dt_targets,
     check_time_limit,
     dt_stage,
@@ -83,6 +84,7 @@ def prepare_inputs(
     setup = resolve_labels(config, spec, data)
     check_time_limit(config.qrn, spec)
     check_dt_targets(config.targets, plan.columns, plan.dataset, setup)
+    check_dt_match(config.targets, plan.columns, data, config.dt.context)
     _check_head(config, setup)
     values = task_true_values(data, spec, setup.gamma) if truth and spec is not None else None
     return Inputs(data, spec, setup, values)

@@ -34,6 +34,7 @@ from superb.pipeline.plan import RunPlan
 
 __all__ = [
     "Context",
+    "check_dt_match",
     "check_dt_targets",
     "check_time_limit",
     "configured_superb",
@@ -382,6 +383,33 @@ def matches_dt_targets(cfg: TargetConfig, column: Column) -> bool:
     )
 
 
+def _match_windows(cfg: TargetConfig, column: Column, data: Any, context: int) -> Any:
+    """The best episodes' openings the match rule reads (:mod:`superb.agents.dt_match`); a
+    one-line error naming the rule when no episode is ``context`` steps long."""
+    from superb.agents import dt_match
+
+    field = "dt_rule" if column.kind == "dt" else "dtsb_rule"
+    try:
+        return dt_match.best_episode_windows(
+            data.observations,
+            data.actions,
+            data.rewards,
+            data.episode_starts,
+            dt_match.MATCH_EPISODES,
+            context,
+        )
+    except SuperbError as error:
+        raise SuperbError(f"targets.{field}=match ({column.key}): {error}") from None
+
+
+def check_dt_match(cfg: TargetConfig, columns: list[Column], data: Any, context: int) -> None:
+    """The match rule needs an episode as long as the DT's context: refused up front, before
+    the DT trains."""
+    for column in columns:
+        if matches_dt_targets(cfg, column):
+            _match_windows(cfg, column, data, context)
+
+
 def dt_column_targets(
     cfg: TargetConfig,
     column: Column,
@@ -401,14 +429,7 @@ def dt_column_targets(
     from superb.agents import dt_match
 
     static = target_rule(cfg, setup, model, labels, static=True)
-    windows = dt_match.best_episode_windows(
-        data.observations,
-        data.actions,
-        data.rewards,
-        data.episode_starts,
-        dt_match.MATCH_EPISODES,
-        dt_model.config.context,
-    )
+    windows = _match_windows(cfg, column, data, dt_model.config.context)
     found = dt_match.match_start_target(
         dt_model, windows, static, dt_match.candidate_targets(labels)
     )
