@@ -687,3 +687,7 @@ def test_match_rule_finds_the_return_that_makes_the_dt_repeat_the_best_episodes(
     assert every_at_zero == pytest.approx(((opening + 0.5) ** 2).mean(), rel=0.2)
     assert size_at_zero == pytest.approx(0.5, abs=0.05)
     assert min(every for _, every, _ in found.errors) < 0.01
+    # under a feasible range the candidates past it collapse onto its bound
+    bounded = match_start_target(toy_model, windows, TargetRule("static", high=1.0), candidates)
+    np.testing.assert_array_equal(bounded.candidates, [0.0, 0.25, 0.5, 0.75, 1.0])
+    assert bounded.errors == found.errors[:5]

@@ -23,7 +23,8 @@ MEASURED = ("score", "success", "return", "start_target", "final_distance", "len
 
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny run with a column of every kind of conditioning (sampled actions: quick's)."""
+    """A tiny run with a column of every kind of conditioning (sampled actions: quick's; the
+    dt column under the match rule, so the first test checks the run's own match)."""
     home = tmp_path_factory.mktemp("reevaluate")
     runs = home / "runs"
     with pytest.MonkeyPatch.context() as patch:
@@ -34,7 +35,7 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
                     "run", "--dataset", DATASET, "--data-size", "2000",
                     "--methods", "bc,dt,rvsr,rvs,superb,dt-superb,iql", "--iterations", "1",
                     "--episodes", "2", "--runs-dir", str(runs), "--quiet",
-                    *tiny_overrides(*TINY_AGENTS),
+                    *tiny_overrides(*TINY_AGENTS, "targets.dt_rule=match"),
                 ]
             )  # fmt: skip
         assert info.value.code in (0, None)
@@ -185,7 +186,7 @@ def test_match_rule_is_the_static_rule_from_the_target_the_dt_reads_best(
             MATCH_EPISODES, dt_model.config.context,
         )  # fmt: skip
         found = match_start_target(dt_model, windows, static, candidate_targets(labels))
-        assert found.target in candidate_targets(labels)
+        assert found.target in np.clip(candidate_targets(labels), static.low, static.high)
         static_out = tmp_path / f"static-{key}.json"
         invoke(
             ["evaluate", str(trained_run), "--columns", key, "--set", "targets.rule=static",

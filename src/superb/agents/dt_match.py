@@ -113,7 +113,8 @@ def action_errors(
 
 @dataclass(frozen=True)
 class Match:
-    """The chosen start ``target`` and, per candidate, its :func:`action_errors`."""
+    """The chosen start ``target`` and, per candidate (clipped, ascending), its
+    :func:`action_errors`."""
 
     target: float
     candidates: np.ndarray
@@ -124,9 +125,11 @@ def match_start_target(
     model: DTModel, windows: EpisodeWindows, rule: TargetRule, candidates: np.ndarray
 ) -> Match:
     """The candidate start target with the least all-steps action error (the least such
-    candidate on a tie)."""
+    candidate on a tie). Candidates are first clipped to ``rule``'s feasible range and
+    deduplicated: past its bounds they would all give the same tokens."""
+    candidates = np.unique(np.clip(np.asarray(candidates, dtype=np.float64), rule.low, rule.high))
     errors = [
         action_errors(model, windows, window_returns_to_go(rule, g, windows)) for g in candidates
     ]
     best = int(np.argmin([every for _, every, _ in errors]))
-    return Match(float(candidates[best]), np.asarray(candidates, dtype=np.float64), errors)
+    return Match(float(candidates[best]), candidates, errors)

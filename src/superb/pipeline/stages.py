@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,10 @@ from superb.pipeline.columns import Column
 from superb.pipeline.config import SuperbConfig, TargetConfig
 from superb.pipeline.metrics import MetricsLog
 from superb.pipeline.plan import RunPlan
+
+if TYPE_CHECKING:
+    from superb.agents.dt import DTModel
+    from superb.agents.dt_match import EpisodeWindows
 
 __all__ = [
     "Context",
@@ -383,7 +387,7 @@ def matches_dt_targets(cfg: TargetConfig, column: Column) -> bool:
     )
 
 
-def _match_windows(cfg: TargetConfig, column: Column, data: Any, context: int) -> Any:
+def _match_windows(cfg: TargetConfig, column: Column, data: Any, context: int) -> EpisodeWindows:
     """The best episodes' openings the match rule reads (:mod:`superb.agents.dt_match`); a
     one-line error naming the rule when no episode is ``context`` steps long."""
     from superb.agents import dt_match
@@ -403,8 +407,8 @@ def _match_windows(cfg: TargetConfig, column: Column, data: Any, context: int) -
 
 
 def check_dt_match(cfg: TargetConfig, columns: list[Column], data: Any, context: int) -> None:
-    """The match rule needs an episode as long as the DT's context: refused up front, before
-    the DT trains."""
+    """The match rule needs an episode as long as the DT's context (``dt.context``, which
+    the trained model keeps): refused up front, before the DT trains."""
     for column in columns:
         if matches_dt_targets(cfg, column):
             _match_windows(cfg, column, data, context)
@@ -417,7 +421,7 @@ def dt_column_targets(
     model: Any,
     labels: np.ndarray,
     dataset: str,
-    dt_model: Any,
+    dt_model: DTModel,
     data: Any,  # Trajectories
 ) -> TargetRule:
     """A DT column's target rule: :func:`column_targets`, or under the match rule
@@ -437,7 +441,7 @@ def dt_column_targets(
 
 
 def _run_targets(
-    ctx: Context, column: Column, superb: SuperbResult, dt_model: Any = None
+    ctx: Context, column: Column, superb: SuperbResult, dt_model: DTModel | None = None
 ) -> TargetRule:
     """The target rule of a column of this run, on its SUPERB run's labels and model
     (:func:`dt_column_targets` for a DT column, given its trained ``dt_model``)."""
