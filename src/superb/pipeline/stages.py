@@ -387,7 +387,7 @@ def matches_dt_targets(cfg: TargetConfig, column: Column) -> bool:
     )
 
 
-def _match_windows(cfg: TargetConfig, column: Column, data: Any, context: int) -> EpisodeWindows:
+def _match_windows(column: Column, data: Any, context: int) -> EpisodeWindows:
     """The best episodes' openings the match rule reads (:mod:`superb.agents.dt_match`); a
     one-line error naming the rule when no episode is ``context`` steps long."""
     from superb.agents import dt_match
@@ -411,7 +411,7 @@ def check_dt_match(cfg: TargetConfig, columns: list[Column], data: Any, context:
     the trained model keeps): refused up front, before the DT trains."""
     for column in columns:
         if matches_dt_targets(cfg, column):
-            _match_windows(cfg, column, data, context)
+            _match_windows(column, data, context)
 
 
 def dt_column_targets(
@@ -433,7 +433,7 @@ def dt_column_targets(
     from superb.agents import dt_match
 
     static = target_rule(cfg, setup, model, labels, static=True)
-    windows = _match_windows(cfg, column, data, dt_model.config.context)
+    windows = _match_windows(column, data, dt_model.config.context)
     found = dt_match.match_start_target(
         dt_model, windows, static, dt_match.candidate_targets(labels)
     )
