@@ -19,7 +19,7 @@ on the labels' scale.
 
 It reads ``seed-*/policy-COLUMN.msgpack``, which stays on the machine that ran the trial.
 The pipeline's rule built on this, ``targets.dt_rule=match`` / ``targets.dtsb_rule=match``
-(:mod:`superb.agents.dt_match`), supplies the functions used here.
+(:mod:`superb.pipeline.dt_match`), supplies the functions used here.
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 from dt_target_modes import parse_targets, trial_dt
 
-from superb.agents.dt_match import action_errors, best_episode_windows, window_returns_to_go
 from superb.core.targets import TargetRule
 from superb.envs.datasets import load
 from superb.errors import SuperbError
+from superb.pipeline.dt_match import action_errors, best_episode_windows, window_returns_to_go
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -666,12 +666,12 @@ def test_match_rule_finds_the_return_that_makes_the_dt_repeat_the_best_episodes(
     """The toy's best episodes (SEQUENCE) were labelled with return 1 and the others (-0.5)
     with 0: the start target at which the DT, teacher-forced on the best episodes' openings,
     predicts their actions best must be near 1, and the error at 0 is the other behaviour's."""
-    from superb.agents.dt_match import (
+    from superb.core.targets import TargetRule
+    from superb.pipeline.dt_match import (
         best_episode_windows,
         candidate_targets,
         match_start_target,
     )
-    from superb.core.targets import TargetRule
 
     data, rtg = _toy_data()
     windows = best_episode_windows(

@@ -1,4 +1,4 @@
-"""superb.agents.dt_match: the best episodes' opening windows and the return-to-go tokens
+"""superb.pipeline.dt_match: the best episodes' opening windows and the return-to-go tokens
 the match rule feeds a DT (the DT side is in tests/test_dt.py, on its toy model)."""
 
 from __future__ import annotations
@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superb.agents.dt_match import (
+from superb.core.targets import TargetRule
+from superb.errors import SuperbError
+from superb.pipeline.dt_match import (
     EpisodeWindows,
     best_episode_windows,
     candidate_targets,
     window_returns_to_go,
 )
-from superb.core.targets import TargetRule
-from superb.errors import SuperbError
 
 
 def test_best_episode_windows_picks_the_highest_returns_long_enough() -> None:

@@ -148,13 +148,13 @@ def test_match_rule_is_the_static_rule_from_the_target_the_dt_reads_best(
     import numpy as np
 
     from superb.agents.dt import load_dt
-    from superb.agents.dt_match import (
+    from superb.pipeline.columns import Column
+    from superb.pipeline.dt_match import (
         MATCH_EPISODES,
         best_episode_windows,
         candidate_targets,
         match_start_target,
     )
-    from superb.pipeline.columns import Column
     from superb.pipeline.reevaluate import _labels_and_model
     from superb.pipeline.run import prepare_inputs
     from superb.pipeline.rundir import load_run_config

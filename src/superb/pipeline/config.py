@@ -161,7 +161,7 @@ class TargetConfig:
     # RvS); "corl", CORL's fixed target return of the Gym env (superb.agents.dt
     # CORL_TARGET_RETURNS) decremented by each reward; "match", the static rule from the
     # start target at which the trained DT best repeats the openings of the data's best
-    # episodes (superb.agents.dt_match); it ignores rule, delta and static_value and keeps
+    # episodes (superb.pipeline.dt_match); it ignores rule, delta and static_value and keeps
     # the labels' discount, reward transform and clip.
     dt_rule: str = "column"
     # DT-SB(n)'s targets: "column", SB(n)'s (the rule above on its return model); "match".

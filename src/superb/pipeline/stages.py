@@ -34,7 +34,7 @@ from superb.pipeline.plan import RunPlan
 
 if TYPE_CHECKING:
     from superb.agents.dt import DTModel
-    from superb.agents.dt_match import EpisodeWindows
+    from superb.pipeline.dt_match import EpisodeWindows
 
 __all__ = [
     "Context",
@@ -388,9 +388,9 @@ def matches_dt_targets(cfg: TargetConfig, column: Column) -> bool:
 
 
 def _match_windows(column: Column, data: Any, context: int) -> EpisodeWindows:
-    """The best episodes' openings the match rule reads (:mod:`superb.agents.dt_match`); a
+    """The best episodes' openings the match rule reads (:mod:`superb.pipeline.dt_match`); a
     one-line error naming the rule when no episode is ``context`` steps long."""
-    from superb.agents import dt_match
+    from superb.pipeline import dt_match
 
     field = "dt_rule" if column.kind == "dt" else "dtsb_rule"
     try:
@@ -427,10 +427,10 @@ def dt_column_targets(
     """A DT column's target rule: :func:`column_targets`, or under the match rule
     (:func:`matches_dt_targets`) the static rule started at the candidate target at which
     ``dt_model`` best repeats the openings of ``data``'s best episodes
-    (:mod:`superb.agents.dt_match`)."""
+    (:mod:`superb.pipeline.dt_match`)."""
     if not matches_dt_targets(cfg, column):
         return column_targets(cfg, column, setup, model, labels, dataset)
-    from superb.agents import dt_match
+    from superb.pipeline import dt_match
 
     static = target_rule(cfg, setup, model, labels, static=True)
     windows = _match_windows(column, data, dt_model.config.context)
