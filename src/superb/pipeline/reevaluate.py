@@ -117,7 +117,6 @@ def _action_and_targets(
     from superb.envs.evaluate import NO_TARGETS
     from superb.pipeline.stages import (
         column_targets,
-        dt_column_targets,
         policy_actions,
         rvsr_labels_and_target,
         undiscounted_setup,
@@ -138,15 +137,15 @@ def _action_and_targets(
     elif column.needs_superb:
         labels, model = _labels_and_model(folder, column)
         setup = undiscounted_setup(inputs.data) if column.label_source else inputs.setup
-        if column.kind in ("dt", "dtsb"):
-            from superb.agents.dt import DTPolicy, load_dt
+        from superb.agents.dt import DTPolicy, load_dt
 
-            dt_model = load_dt(path)
-            targets = dt_column_targets(
-                config.targets, column, setup, model, labels, dataset, dt_model, inputs.data
-            )
+        data = inputs.data
+        dt_model = load_dt(path) if column.kind in ("dt", "dtsb") else None
+        targets = column_targets(
+            config.targets, column, setup, model, labels, dataset, dt_model=dt_model, data=data
+        )
+        if dt_model is not None:
             return DTPolicy(dt_model, episodes), targets
-        targets = column_targets(config.targets, column, setup, model, labels, dataset)
     from superb.agents.rvs import load_policy
 
     return policy_actions(actions, seed, column, load_policy(path)), targets

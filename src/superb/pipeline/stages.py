@@ -362,23 +362,6 @@ def target_rule(
     )
 
 
-def column_targets(
-    cfg: TargetConfig,
-    column: Column,
-    setup: LabelSetup,
-    model: Any,
-    labels: np.ndarray,
-    dataset: str,
-) -> TargetRule:
-    """The target rule of a column conditioned on SUPERB's ``labels`` (RvS, SB(n), DT,
-    DT-SB(n)): :func:`target_rule`, static for the ``superb-static`` variant; for the ``dt``
-    column under ``targets.dt_rule=corl`` CORL's fixed target return of ``dataset``'s env,
-    decremented by each reward (:func:`check_dt_targets` has checked that it applies)."""
-    if column.kind == "dt" and cfg.dt_rule == "corl":
-        return TargetRule("static", value=_corl_target_return(dataset))
-    return target_rule(cfg, setup, model, labels, static=column.variant == "static")
-
-
 def matches_dt_targets(cfg: TargetConfig, column: Column) -> bool:
     """Whether ``column`` starts from the target its trained DT reads as the best episodes'
     (``targets.dt_rule=match`` for ``dt``, ``targets.dtsb_rule=match`` for ``dt-sbN``)."""
@@ -414,42 +397,56 @@ def check_dt_match(cfg: TargetConfig, columns: list[Column], data: Any, context:
             _match_windows(column, data, context)
 
 
-def dt_column_targets(
+def column_targets(
     cfg: TargetConfig,
     column: Column,
     setup: LabelSetup,
     model: Any,
     labels: np.ndarray,
     dataset: str,
-    dt_model: DTModel,
-    data: Any,  # Trajectories
+    *,
+    dt_model: DTModel | None = None,
+    data: Any = None,  # Trajectories
 ) -> TargetRule:
-    """A DT column's target rule: :func:`column_targets`, or under the match rule
-    (:func:`matches_dt_targets`) the static rule started at the candidate target at which
-    ``dt_model`` best repeats the openings of ``data``'s best episodes
-    (:mod:`superb.pipeline.dt_match`)."""
-    if not matches_dt_targets(cfg, column):
-        return column_targets(cfg, column, setup, model, labels, dataset)
-    from superb.pipeline import dt_match
+    """The target rule of a column conditioned on SUPERB's ``labels`` (RvS, SB(n), DT,
+    DT-SB(n)): :func:`target_rule`, static for the ``superb-static`` variant; for the ``dt``
+    column under ``targets.dt_rule=corl`` CORL's fixed target return of ``dataset``'s env,
+    decremented by each reward (:func:`check_dt_targets` has checked that it applies); for a
+    DT column under the match rule (:func:`matches_dt_targets`) the static rule started at
+    the candidate target at which its trained ``dt_model`` best repeats the openings of
+    ``data``'s best episodes (:mod:`superb.pipeline.dt_match`)."""
+    if matches_dt_targets(cfg, column):
+        if dt_model is None or data is None:
+            raise ValueError(f"{column.key}: the match rule needs the trained DT and the data")
+        from superb.pipeline import dt_match
 
-    static = target_rule(cfg, setup, model, labels, static=True)
-    windows = _match_windows(column, data, dt_model.config.context)
-    found = dt_match.match_start_target(
-        dt_model, windows, static, dt_match.candidate_targets(labels)
-    )
-    return replace(static, value=found.target)
+        static = target_rule(cfg, setup, model, labels, static=True)
+        windows = _match_windows(column, data, dt_model.config.context)
+        found = dt_match.match_start_target(
+            dt_model, windows, static, dt_match.candidate_targets(labels)
+        )
+        return replace(static, value=found.target)
+    if column.kind == "dt" and cfg.dt_rule == "corl":
+        return TargetRule("static", value=_corl_target_return(dataset))
+    return target_rule(cfg, setup, model, labels, static=column.variant == "static")
 
 
 def _run_targets(
     ctx: Context, column: Column, superb: SuperbResult, dt_model: DTModel | None = None
 ) -> TargetRule:
-    """The target rule of a column of this run, on its SUPERB run's labels and model
-    (:func:`dt_column_targets` for a DT column, given its trained ``dt_model``)."""
+    """:func:`column_targets` of a column of this run, on its SUPERB run's labels and model
+    (and, for a DT column, its trained ``dt_model``)."""
     n = column.label_iteration
-    args = (ctx.config.targets, column, superb.setup, superb.models[n], superb.labels[n])
-    if dt_model is not None:
-        return dt_column_targets(*args, ctx.plan.dataset, dt_model, ctx.data)
-    return column_targets(*args, ctx.plan.dataset)
+    return column_targets(
+        ctx.config.targets,
+        column,
+        superb.setup,
+        superb.models[n],
+        superb.labels[n],
+        ctx.plan.dataset,
+        dt_model=dt_model,
+        data=ctx.data,
+    )
 
 
 def _corl_target_return(dataset: str) -> float:
@@ -651,7 +648,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
     SB(N)'s, each evaluated with the target rule of the RvS column on the same labels (the
     dynamic targets of that iteration's return model, or the static rule; ``dt`` under
     ``targets.dt_rule=corl`` from CORL's fixed return; under the match rules from the target
-    the trained DT reads best, :func:`dt_column_targets`). DT's actions are
+    the trained DT reads best, :func:`column_targets`). DT's actions are
     deterministic (its tanh head; ``evaluation.actions`` does not apply), and it is evaluated
     once, after its last update (``--eval-every`` counts RvS epochs)."""
     from superb.agents.dt import DTPolicy, load_dt, save_dt, train_dt
