@@ -114,6 +114,7 @@ def _action_and_targets(
     episodes: int,
 ) -> tuple[Any, Any]:
     """The action function and target rule of one trained column, as its run built them."""
+    from superb.agents.dt import DTPolicy, load_dt
     from superb.envs.evaluate import NO_TARGETS
     from superb.pipeline.stages import (
         column_targets,
@@ -137,12 +138,16 @@ def _action_and_targets(
     elif column.needs_superb:
         labels, model = _labels_and_model(folder, column)
         setup = undiscounted_setup(inputs.data) if column.label_source else inputs.setup
-        from superb.agents.dt import DTPolicy, load_dt
-
-        data = inputs.data
         dt_model = load_dt(path) if column.kind in ("dt", "dtsb") else None
         targets = column_targets(
-            config.targets, column, setup, model, labels, dataset, dt_model=dt_model, data=data
+            config.targets,
+            column,
+            setup,
+            model,
+            labels,
+            dataset,
+            dt_model=dt_model,
+            data=inputs.data,
         )
         if dt_model is not None:
             return DTPolicy(dt_model, episodes), targets
