@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superb.envs.diagnostics import calibration, grid_distances, maze_true_values, value_of_steps
+from superb.envs.diagnostics import (
+    calibration,
+    grid_distances,
+    maze_true_values,
+    stitched_steps_to_goal,
+    value_of_steps,
+)
 
 # 0 = free, 1 = wall. Cells (i, j); a cell's centre is (x, y) = (2 j, 2 i), unit 2.
 MAZE = np.array(
@@ -121,3 +127,73 @@ def test_calibration_near_the_goal_is_the_tenth_with_the_highest_true_values() -
     stats = calibration(labels, truth, margin=1.0)
     assert stats["over_fraction"] == pytest.approx(150 / 1000)
     assert stats["over_fraction_near_goal"] == pytest.approx(1.0)
+
+
+def test_stitched_steps_by_hand() -> None:
+    # Recording A walks cells 0 -> 1 -> 2 and stops (no successor for its last step);
+    # recording B walks cells 2 -> 3 -> 4, the goal. A reaches the goal only by switching to
+    # B in cell 2: from cell 0 that is 2 steps of A and 2 of B.
+    xy = np.array([[0.1, 0], [1.1, 0], [2.2, 0], [2.6, 0], [3.5, 0], [4.5, 0]])
+    successors = np.array([[1.1, 0], [2.2, 0], [2.2, 0], [3.5, 0], [4.5, 0], [4.5, 0]])
+    at_goal = np.array([False, False, False, False, False, True])
+    continues = np.array([True, True, False, True, True, False])
+    flags = (at_goal, continues, continues)
+    along = stitched_steps_to_goal(xy, successors, *flags, cell_size=1.0, max_switches=0)
+    np.testing.assert_array_equal(along, [np.inf, np.inf, np.inf, 2, 1, 0])
+    for switches in (1, 2, None):
+        steps = stitched_steps_to_goal(xy, successors, *flags, cell_size=1.0, max_switches=switches)
+        np.testing.assert_array_equal(steps, [4, 3, np.inf, 2, 1, 0])
+    # cells of 0.4: A's end (2.2) and B's start (2.6) no longer share one, A cannot switch
+    steps = stitched_steps_to_goal(xy, successors, *flags, cell_size=0.4)
+    np.testing.assert_array_equal(steps, along)
+
+
+def naive_stitched_steps(
+    cells: list, successor_cells: list, goal: list, continues: list, leads: list, switches: int
+) -> list:
+    """Bellman-Ford over (step, switches left), one Python loop per relaxation."""
+    n = len(cells)
+    steps = [[0.0 if goal[t] else np.inf for _ in range(switches + 1)] for t in range(n)]
+    changed = True
+    while changed:
+        changed = False
+        for t in range(n):
+            for k in range(switches + 1):
+                if goal[t]:
+                    continue
+                options = [steps[t + 1][k]] if continues[t] else []
+                if leads[t] and k > 0:
+                    options += [steps[u][k - 1] for u in range(n) if cells[u] == successor_cells[t]]
+                candidate = 1.0 + min(options, default=np.inf)
+                if candidate < steps[t][k]:
+                    steps[t][k], changed = candidate, True
+    return [row[switches] for row in steps]
+
+
+@pytest.mark.parametrize("switches", [0, 1, 2, None])
+def test_stitched_steps_match_a_naive_reference(switches: int | None) -> None:
+    rng = np.random.default_rng(3)
+    walks = [
+        np.cumsum(rng.normal(0, 0.4, size=(8, 2)), axis=0) + rng.uniform(0, 3, 2) for _ in range(25)
+    ]
+    xy = np.clip(np.concatenate([w[:-1] for w in walks]), 0, 3)
+    successors = np.clip(np.concatenate([w[1:] for w in walks]), 0, 3)
+    continues = np.concatenate([np.r_[np.ones(6, bool), False] for _ in walks])
+    at_goal = np.linalg.norm(xy - 2.5, axis=1) < 0.4
+    has_successor = continues | (rng.random(len(xy)) < 0.5)
+    steps = stitched_steps_to_goal(
+        xy, successors, at_goal, continues, has_successor, cell_size=1.0, max_switches=switches
+    )
+    cells = [tuple(c) for c in np.floor(xy).astype(int)]
+    successor_cells = [tuple(c) for c in np.floor(successors).astype(int)]
+    expected = naive_stitched_steps(
+        cells,
+        successor_cells,
+        list(at_goal),
+        list(continues),
+        list(has_successor),
+        30 if switches is None else switches,  # no path here needs more
+    )
+    np.testing.assert_array_equal(steps, expected)
+    # more switches reach more steps (6 / 14 / 83 / 162 of 175 here): cases worth checking
+    assert np.isfinite(steps).sum() >= {0: 5, 1: 10, 2: 50, None: 150}[switches]

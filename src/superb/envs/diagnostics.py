@@ -27,6 +27,7 @@ __all__ = [
     "d4rl_antmaze_true_values",
     "grid_distances",
     "maze_true_values",
+    "stitched_steps_to_goal",
     "task_true_values",
     "value_of_steps",
 ]
@@ -102,6 +103,86 @@ def maze_true_values(
     unreachable = cell_distance < 0
     values[unreachable] = -1.0 / (1.0 - gamma) if gamma < 1 else -np.inf
     return values
+
+
+def stitched_steps_to_goal(
+    positions_xy: np.ndarray,
+    successor_xy: np.ndarray,
+    at_goal: np.ndarray,
+    continues: np.ndarray,
+    has_successor: np.ndarray,
+    cell_size: float,
+    max_switches: int | None = None,
+    max_sweeps: int = 100_000,
+) -> np.ndarray:
+    """The fewest steps from each step to a goal step when an agent may follow any recorded
+    step and switch to any other step that starts in the same ``cell_size`` square of the
+    plane, at most ``max_switches`` times (None: any number): the tabular limit of stitching
+    the data, the labels perfect stitching would give (``value_of_steps`` of the result) with
+    none of a return model's errors. ``max_switches=0`` counts along the recording alone (the
+    Monte-Carlo labels); SUPERB's n-th iteration can at best reach ``max_switches=n``.
+
+    ``continues[t]``: row ``t + 1`` is step ``t``'s successor in its own recording;
+    ``has_successor[t]``: step ``t`` leads to the state at ``successor_xy[t]`` (False at a
+    terminal, or at an episode's end with no successor state on record). ``D[t] = 0`` where
+    ``at_goal[t]``; otherwise 1 plus the least of ``D[t + 1]`` (when it continues) and, with a
+    switch left, ``D[u]`` of the steps ``u`` with one switch fewer whose state lies in the
+    cell of ``successor_xy[t]``; ``inf`` where no goal can be reached. Each level is solved by
+    sweeps of that relation from ``inf`` to its fixed point. Switching within a cell is free,
+    so with cells wider than the agent's step the counts are optimistic."""
+    xy = np.asarray(positions_xy, dtype=np.float64)
+    successors = np.asarray(successor_xy, dtype=np.float64)
+    goal = np.asarray(at_goal, dtype=bool)
+    onward = np.asarray(continues, dtype=bool) & ~goal
+    onward[-1:] = False
+    leads = np.asarray(has_successor, dtype=bool) & ~goal
+    if not cell_size > 0:
+        raise ValueError(f"cell_size must be > 0, got {cell_size!r}")
+    if max_switches is not None and max_switches < 0:
+        raise ValueError(f"max_switches must be >= 0 or None, got {max_switches!r}")
+    n = xy.shape[0]
+    cells = np.floor(np.vstack([xy, successors]) / cell_size).astype(np.int64)
+    _, ids = np.unique(cells, axis=0, return_inverse=True)
+    ids = ids.ravel()
+    own, successor_cell = ids[:n], ids[n:]
+    order = np.argsort(own, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(own[order]) != 0])
+    occupied = own[order][starts]
+    following = np.minimum(np.arange(n) + 1, n - 1)
+
+    def solve(switch_to: np.ndarray) -> np.ndarray:
+        """The fixed point with the cells' best values ``switch_to`` one switch away."""
+        steps = np.where(goal, 0.0, np.inf)
+        for _ in range(max_sweeps):
+            stay = np.where(onward, steps[following], np.inf)
+            switch = np.where(leads, switch_to[successor_cell], np.inf)
+            updated = np.where(goal, 0.0, 1.0 + np.minimum(stay, switch))
+            if np.array_equal(updated, steps):
+                return steps
+            steps = updated
+        raise RuntimeError(f"no fixed point after {max_sweeps} sweeps")
+
+    def best_of_cells(steps: np.ndarray) -> np.ndarray:
+        best = np.full(int(ids.max()) + 1, np.inf)
+        best[occupied] = np.minimum.reduceat(steps[order], starts)
+        return best
+
+    if max_switches is None:  # one fixed point: every sweep may switch again
+        steps = np.where(goal, 0.0, np.inf)
+        for _ in range(max_sweeps):
+            switch = np.where(leads, best_of_cells(steps)[successor_cell], np.inf)
+            updated = np.where(goal, 0.0, 1.0 + switch)  # a step's own successor is in its cell
+            if np.array_equal(updated, steps):
+                return steps
+            steps = updated
+        raise RuntimeError(f"no fixed point after {max_sweeps} sweeps")
+    steps = solve(np.full(int(ids.max()) + 1, np.inf))
+    for _ in range(max_switches):
+        updated = solve(best_of_cells(steps))
+        if np.array_equal(updated, steps):
+            break
+        steps = updated
+    return steps
 
 
 def calibration(
