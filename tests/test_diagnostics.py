@@ -7,6 +7,7 @@ import pytest
 
 from superb.envs.diagnostics import (
     calibration,
+    cell_proposals,
     grid_distances,
     maze_true_values,
     stitched_steps_to_goal,
@@ -197,3 +198,76 @@ def test_stitched_steps_match_a_naive_reference(switches: int | None) -> None:
     np.testing.assert_array_equal(steps, expected)
     # more switches reach more steps (6 / 14 / 83 / 162 of 175 here): cases worth checking
     assert np.isfinite(steps).sum() >= {0: 5, 1: 10, 2: 50, None: 150}[switches]
+
+
+def test_cell_proposals_match_numpy_quantiles_per_cell() -> None:
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 3, size=(400, 2))
+    labels = rng.normal(size=400)
+    queries = np.array([[0.5, 0.5], [2.5, 1.5], [7.0, 7.0]])
+    got = cell_proposals(xy, labels, queries, cell_size=1.0, top_k=5)
+    levels = (2 * np.arange(15, 20) + 1) / 40
+    for query, value in zip(queries[:2], got[:2], strict=True):
+        same = (np.floor(xy) == np.floor(query)).all(axis=1)
+        assert value == pytest.approx(np.quantile(labels[same], levels).mean())
+    assert got[2] == -np.inf  # no step in that square
+    largest = cell_proposals(xy, labels, queries[:1], cell_size=1.0, top_k=None)
+    assert largest[0] == labels[(np.floor(xy) == 0).all(axis=1)].max()
+
+
+def test_largest_cell_proposals_give_the_stitching_limit() -> None:
+    # SUPERB's backward induction with each square's largest label as the proposal is
+    # exactly the tabular stitching limit with one more switch per iteration
+    from superb.core.augment import relabel
+    from superb.data.trajectories import Trajectories
+
+    rng = np.random.default_rng(3)
+    walks = [
+        np.cumsum(rng.normal(0, 0.4, size=(8, 2)), axis=0) + rng.uniform(0, 3, 2) for _ in range(25)
+    ]
+    xy = np.clip(np.concatenate([w[:-1] for w in walks]), 0, 3)
+    successors = np.clip(np.concatenate([w[1:] for w in walks]), 0, 3)
+    at_goal = np.linalg.norm(xy - 2.5, axis=1) < 0.4
+    # every recording ends at its first goal step (terminal) or times out after 7 steps
+    keep, starts, terminals, timeouts = [], [], [], []
+    for i in range(25):
+        rows = np.arange(7 * i, 7 * i + 7)
+        hit = np.flatnonzero(at_goal[rows])
+        rows = rows[: hit[0] + 1] if hit.size else rows
+        starts.append(len(keep))
+        keep += list(rows)
+        terminals += [False] * (len(rows) - 1) + [bool(hit.size)]
+        timeouts += [False] * (len(rows) - 1) + [not hit.size]
+    keep = np.array(keep)
+    xy, successors, at_goal = xy[keep], successors[keep], at_goal[keep]
+    observations = np.concatenate([xy, np.zeros((len(xy), 1))], axis=1)
+    data = Trajectories.from_arrays(
+        observations,
+        np.zeros((len(xy), 1)),
+        at_goal.astype(float),
+        terminals=np.array(terminals),
+        timeouts=np.array(timeouts),
+        next_observations=np.concatenate([successors, np.zeros((len(xy), 1))], axis=1),
+    )
+    gamma, floor = 0.9, -10.0
+    rewards = at_goal - 1.0
+    continues = ~np.asarray(timeouts) & ~np.asarray(terminals)
+    labels = relabel(
+        data, np.full(len(xy), -np.inf), gamma, rule="bootstrap", floor=floor, rewards=rewards
+    )
+    for switches in range(4):
+        steps = stitched_steps_to_goal(
+            xy, successors, at_goal, continues, np.asarray(timeouts) | continues, 1.0, switches
+        )
+        expected = np.where(np.isfinite(steps), value_of_steps(steps, gamma), labels)
+        np.testing.assert_allclose(labels[np.isfinite(steps)], expected[np.isfinite(steps)])
+        proposals = cell_proposals(xy, labels, successors, cell_size=1.0, top_k=None, empty=floor)
+        labels = relabel(
+            data,
+            np.maximum(proposals, floor),
+            gamma,
+            rule="bootstrap",
+            floor=floor,
+            rewards=rewards,
+        )
+    assert np.isfinite(steps).sum() > 50

@@ -24,6 +24,7 @@ import numpy as np
 __all__ = [
     "TaskTruth",
     "calibration",
+    "cell_proposals",
     "d4rl_antmaze_true_values",
     "grid_distances",
     "maze_true_values",
@@ -183,6 +184,53 @@ def stitched_steps_to_goal(
             break
         steps = updated
     return steps
+
+
+def cell_proposals(
+    positions_xy: np.ndarray,
+    labels: np.ndarray,
+    query_xy: np.ndarray,
+    cell_size: float,
+    top_k: int | None = 5,
+    quantiles: int = 20,
+    empty: float = -np.inf,
+) -> np.ndarray:
+    """A tabular stand-in for the return model's proposals: for each query point, the mean of
+    the top ``top_k`` of ``quantiles`` quantiles (at levels ``(2i + 1) / (2 quantiles)``, as a
+    quantile network's) of the labels of the steps in its ``cell_size`` square; the largest
+    label there with ``top_k=None``; ``empty`` for a square no step lies in. With it, SUPERB's
+    backward induction runs with no fitting error, so what remains of a run's labels is the
+    proposal rule's own doing."""
+    xy = np.asarray(positions_xy, dtype=np.float64)
+    values = np.asarray(labels, dtype=np.float64)
+    queries = np.asarray(query_xy, dtype=np.float64)
+    if not cell_size > 0:
+        raise ValueError(f"cell_size must be > 0, got {cell_size!r}")
+    if top_k is not None and not 1 <= top_k <= quantiles:
+        raise ValueError(f"top_k must be in 1..{quantiles} or None, got {top_k!r}")
+    n = xy.shape[0]
+    cells = np.floor(np.vstack([xy, queries]) / cell_size).astype(np.int64)
+    _, ids = np.unique(cells, axis=0, return_inverse=True)
+    ids = ids.ravel()
+    own, asked = ids[:n], ids[n:]
+    order = np.lexsort((values, own))  # by cell, then by label
+    sorted_cells, sorted_values = own[order], values[order]
+    starts = np.flatnonzero(np.r_[True, np.diff(sorted_cells) != 0])
+    counts = np.diff(np.r_[starts, n])
+    per_cell = np.full(int(ids.max()) + 1, empty)
+    if top_k is None:
+        per_cell[sorted_cells[starts]] = sorted_values[starts + counts - 1]
+    else:
+        levels = (2 * np.arange(quantiles - top_k, quantiles) + 1) / (2 * quantiles)
+        # numpy's default (linear) quantile of each cell's sorted labels at every level
+        position = levels[None, :] * (counts[:, None] - 1)
+        low = np.floor(position).astype(np.int64)
+        high = np.minimum(low + 1, counts[:, None] - 1)
+        weight = position - low
+        below = sorted_values[starts[:, None] + low]
+        above = sorted_values[starts[:, None] + high]
+        per_cell[sorted_cells[starts]] = (below + weight * (above - below)).mean(axis=1)
+    return per_cell[asked]
 
 
 def calibration(
