@@ -14,10 +14,14 @@ Two questions a run cannot answer alone:
   changed by ``--set policy.FIELD=VALUE`` (epochs, batch size, weight decay) and
   ``--targets run`` evaluates with the run's return model and target rule (also changed by
   ``--set targets.FIELD=VALUE``), so each row changes one thing against the run's column.
+* **Proposal rule.** ``--labels tabular`` trains on SUPERB's labels after ``--iterations``
+  rounds with the return model replaced by the labels of each ``--cell`` square
+  (:func:`superb.envs.diagnostics.tabular_superb_labels`, proposals from the ``--top-k`` of
+  20 quantiles or ``max``), with the oracle-style targets of those labels.
 
 It prints how the run's labels compare with the oracle's and writes ``results.json`` (the
 command, the policy config, the label summary and one evaluation per ``--eval-every``
-epochs) to ``--out``.
+epochs) and the trained ``policy.msgpack`` to ``--out``.
 
 Usage (from the repository root, after a run on a D4RL AntMaze dataset)::
 
@@ -37,7 +41,11 @@ from pathlib import Path
 import numpy as np
 
 from superb.common.seeding import stage_seed
-from superb.envs.diagnostics import stitched_steps_to_goal, value_of_steps
+from superb.envs.diagnostics import (
+    stitched_steps_to_goal,
+    tabular_superb_labels,
+    value_of_steps,
+)
 from superb.pipeline.columns import Column
 from superb.pipeline.config import apply_overrides
 from superb.pipeline.run import prepare_inputs
@@ -115,6 +123,10 @@ def main() -> None:
     parser.add_argument(
         "--switches", type=int, default=None, help="the oracle's most switches (default: any)"
     )
+    parser.add_argument(
+        "--top-k", default="5", help="tabular labels: proposals from the top k of 20, or max"
+    )
+    parser.add_argument("--iterations", type=int, default=2, help="tabular labels' iterations")
     parser.add_argument("--delta", type=float, default=0.0, help="added to oracle targets")
     parser.add_argument("--set", action="append", default=[], help="policy.F=V or targets.F=V")
     parser.add_argument("--eval-every", type=int, default=25)
@@ -122,14 +134,14 @@ def main() -> None:
     parser.add_argument("--start", default="0,0", help="x,y of the evaluation start")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    if args.labels != "oracle" and not args.labels.isdigit():
-        parser.error(f"--labels: 'oracle' or an iteration number, got {args.labels!r}")
-    if args.targets == "run" and args.labels == "oracle":
+    if args.labels not in ("oracle", "tabular") and not args.labels.isdigit():
+        parser.error(f"--labels: 'oracle', 'tabular' or an iteration number, got {args.labels!r}")
+    if args.targets == "run" and not args.labels.isdigit():
         parser.error("--targets run needs --labels N: the run's return model of iteration N")
     if bad := [s for s in args.set if not s.startswith(("policy.", "targets."))]:
         parser.error(f"--set: only policy.* and targets.* change here, got {bad[0]!r}")
 
-    from superb.agents.rvs import train_policy
+    from superb.agents.rvs import save_policy, train_policy
     from superb.core.qrn import load_qrn
     from superb.pipeline.stages import evaluator, policy_actions, target_rule
 
@@ -167,6 +179,12 @@ def main() -> None:
     if args.labels == "oracle":
         labels = oracle
         targets = OracleTargets(xy, oracle, args.cell, args.delta)
+    elif args.labels == "tabular":
+        top_k = None if args.top_k == "max" else int(args.top_k)
+        labels = tabular_superb_labels(data, inputs.setup, args.cell, top_k, args.iterations)[-1]
+        summaries.append(label_summary(f"tabular top {args.top_k}", labels, xy, start, goal))
+        print(summaries[-1])
+        targets = OracleTargets(xy, labels, args.cell, args.delta)
     else:
         key = f"labels_{args.labels}"
         if key not in run_labels:
@@ -177,7 +195,8 @@ def main() -> None:
         else:
             model = load_qrn(folder / f"qrn-{args.labels}.msgpack")
             targets = target_rule(config.targets, inputs.setup, model, labels)
-    column = Column.parse(f"sb{args.labels}" if args.labels.isdigit() else "sb1")
+    iteration = args.labels if args.labels.isdigit() else args.iterations
+    column = Column.parse(f"sb{iteration}")
     evaluate = evaluator(inputs.spec, args.episodes, args.seed, progress=False)
     evaluations: list[dict[str, float]] = []
     started = time.perf_counter()
@@ -208,6 +227,7 @@ def main() -> None:
     if not evaluations or evaluations[-1]["epoch"] != policy_config.epochs:
         on_epoch(policy_config.epochs, model)
     args.out.mkdir(parents=True, exist_ok=True)
+    save_policy(args.out / "policy.msgpack", model, {"labels": args.labels, "cell": args.cell})
     record = {
         "command": " ".join(["python", *sys.argv]),
         "run": str(args.run_dir),
@@ -215,6 +235,8 @@ def main() -> None:
         "targets": args.targets,
         "cell": args.cell,
         "switches": args.switches,
+        "top_k": args.top_k,
+        "iterations": args.iterations,
         "delta": args.delta,
         "policy": dataclasses.asdict(policy_config),
         "target_config": dataclasses.asdict(config.targets),

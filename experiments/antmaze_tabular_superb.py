@@ -22,8 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from superb.core.augment import monte_carlo_labels, relabel
-from superb.envs.diagnostics import cell_proposals, stitched_steps_to_goal, value_of_steps
+from superb.envs.diagnostics import (
+    stitched_steps_to_goal,
+    tabular_superb_labels,
+    value_of_steps,
+)
 from superb.pipeline.run import prepare_inputs
 from superb.pipeline.rundir import load_run_config
 
@@ -92,25 +95,11 @@ def main() -> None:
         print(f"| stitching limit, {switches} switches | {switches} | {row} |", flush=True)
     for rule in args.rules.split(","):
         top_k = None if rule == "max" else int(rule)
-        labels = monte_carlo_labels(data, setup)
+        name = "largest label" if top_k is None else f"top {top_k} of 20"
+        labels = tabular_superb_labels(data, setup, args.cell, top_k, args.iterations)
         for n in range(1, args.iterations + 1):
-            proposals = cell_proposals(
-                xy, labels, successors, args.cell, top_k=top_k, empty=setup.floor
-            )
-            proposals = np.clip(proposals, setup.floor, setup.ceiling)
-            labels = relabel(
-                data,
-                proposals,
-                setup.gamma,
-                rule=setup.end_rule,
-                floor=setup.floor,
-                rewards=setup.rewards,
-            )
-            name = "largest label" if top_k is None else f"top {top_k} of 20"
-            print(
-                f"| tabular, {name} | {n} | {summary(labels, near_start, far, squares)} |",
-                flush=True,
-            )
+            row = summary(labels[n], near_start, far, squares)
+            print(f"| tabular, {name} | {n} | {row} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from superb.envs.diagnostics import (
     grid_distances,
     maze_true_values,
     stitched_steps_to_goal,
+    tabular_superb_labels,
     value_of_steps,
 )
 
@@ -218,7 +219,7 @@ def test_cell_proposals_match_numpy_quantiles_per_cell() -> None:
 def test_largest_cell_proposals_give_the_stitching_limit() -> None:
     # SUPERB's backward induction with each square's largest label as the proposal is
     # exactly the tabular stitching limit with one more switch per iteration
-    from superb.core.augment import relabel
+    from superb.core.augment import LabelSetup
     from superb.data.trajectories import Trajectories
 
     rng = np.random.default_rng(3)
@@ -252,22 +253,13 @@ def test_largest_cell_proposals_give_the_stitching_limit() -> None:
     gamma, floor = 0.9, -10.0
     rewards = at_goal - 1.0
     continues = ~np.asarray(timeouts) & ~np.asarray(terminals)
-    labels = relabel(
-        data, np.full(len(xy), -np.inf), gamma, rule="bootstrap", floor=floor, rewards=rewards
-    )
-    for switches in range(4):
+    setup = LabelSetup(rewards, "antmaze", gamma, "bootstrap", floor, 0.0)
+    iterations = tabular_superb_labels(data, setup, cell_size=1.0, top_k=None, iterations=3)
+    for switches, labels in enumerate(iterations):
         steps = stitched_steps_to_goal(
             xy, successors, at_goal, continues, np.asarray(timeouts) | continues, 1.0, switches
         )
-        expected = np.where(np.isfinite(steps), value_of_steps(steps, gamma), labels)
-        np.testing.assert_allclose(labels[np.isfinite(steps)], expected[np.isfinite(steps)])
-        proposals = cell_proposals(xy, labels, successors, cell_size=1.0, top_k=None, empty=floor)
-        labels = relabel(
-            data,
-            np.maximum(proposals, floor),
-            gamma,
-            rule="bootstrap",
-            floor=floor,
-            rewards=rewards,
-        )
+        reached = np.isfinite(steps)
+        np.testing.assert_allclose(labels[reached], value_of_steps(steps[reached], gamma))
+        assert (labels[~reached] < value_of_steps(steps[reached], gamma).min()).all()
     assert np.isfinite(steps).sum() > 50

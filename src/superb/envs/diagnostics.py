@@ -29,6 +29,7 @@ __all__ = [
     "grid_distances",
     "maze_true_values",
     "stitched_steps_to_goal",
+    "tabular_superb_labels",
     "task_true_values",
     "value_of_steps",
 ]
@@ -231,6 +232,33 @@ def cell_proposals(
         above = sorted_values[starts[:, None] + high]
         per_cell[sorted_cells[starts]] = (below + weight * (above - below)).mean(axis=1)
     return per_cell[asked]
+
+
+def tabular_superb_labels(
+    data: Any, setup: Any, cell_size: float, top_k: int | None, iterations: int
+) -> list[np.ndarray]:
+    """SUPERB's labels for iterations ``0..iterations`` with :func:`cell_proposals` in place of
+    the return model: the run's backward induction, rewards, discount and end rule
+    (``setup``, a :class:`superb.core.augment.LabelSetup`), proposals clipped to its range."""
+    from superb.core.augment import monte_carlo_labels, relabel
+
+    xy = np.asarray(data.observations)[:, :2]
+    successors = data.successor_observations()[:, :2]
+    labels = [monte_carlo_labels(data, setup)]
+    for _ in range(iterations):
+        proposals = cell_proposals(xy, labels[-1], successors, cell_size, top_k, empty=setup.floor)
+        proposals = np.clip(proposals, setup.floor, setup.ceiling)
+        labels.append(
+            relabel(
+                data,
+                proposals,
+                setup.gamma,
+                rule=setup.end_rule,
+                floor=setup.floor,
+                rewards=setup.rewards,
+            )
+        )
+    return labels
 
 
 def calibration(
