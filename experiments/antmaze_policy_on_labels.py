@@ -4,7 +4,7 @@ the labels perfect stitching of its data would give, without refitting any retur
 Two questions a run cannot answer alone:
 
 * **Labels or policy?** ``--labels oracle`` trains on the tabular limit of stitching the
-  run's data (:func:`superb.envs.diagnostics.stitched_steps_to_goal`: the fewest recorded
+  run's data (:func:`superb.tabular.stitching.stitched_steps_to_goal`: the fewest recorded
   steps to the goal when the ant may switch trajectories in any ``--cell`` square, valued
   with the run's r - 1 rewards and discount) and ``--targets oracle`` asks at every step for
   that value of the ant's cell plus ``--delta``. If this policy reaches the goal where the
@@ -16,7 +16,7 @@ Two questions a run cannot answer alone:
   ``--set targets.FIELD=VALUE``), so each row changes one thing against the run's column.
 * **Proposal rule.** ``--labels tabular`` trains on SUPERB's labels after ``--iterations``
   rounds with the return model replaced by the labels of each ``--cell`` square
-  (:func:`superb.envs.diagnostics.tabular_superb_labels`, proposals from the ``--top-k`` of
+  (:func:`superb.tabular.stitching.tabular_superb_labels`, proposals from the ``--top-k`` of
   20 quantiles or ``max``), with the oracle-style targets of those labels.
 
 It prints how the run's labels compare with the oracle's and writes ``results.json`` (the
@@ -41,15 +41,12 @@ from pathlib import Path
 import numpy as np
 
 from superb.common.seeding import stage_seed
-from superb.envs.diagnostics import (
-    stitched_steps_to_goal,
-    tabular_superb_labels,
-    value_of_steps,
-)
+from superb.envs.diagnostics import value_of_steps
 from superb.pipeline.columns import Column
 from superb.pipeline.config import apply_overrides
 from superb.pipeline.run import prepare_inputs
 from superb.pipeline.rundir import load_run_config
+from superb.tabular.stitching import stitched_steps_to_goal, tabular_superb_labels
 
 
 class OracleTargets:

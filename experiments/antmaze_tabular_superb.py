@@ -5,9 +5,9 @@ For each proposal rule (the mean of the top k of 20 quantiles; ``max``: the larg
 SUPERB's own backward induction (:func:`superb.core.augment.relabel`, the run's discount,
 rewards and end rule) runs for ``--iterations`` rounds with the return model replaced by the
 labels of the steps in the same ``--cell`` square of the plane
-(:func:`superb.envs.diagnostics.cell_proposals`). Beside them: the run's own labels and the
+(:func:`superb.tabular.stitching.cell_proposals`). Beside them: the run's own labels and the
 tabular stitching limit with at most n switches
-(:func:`superb.envs.diagnostics.stitched_steps_to_goal`), which ``max`` reaches exactly.
+(:func:`superb.tabular.stitching.stitched_steps_to_goal`), which ``max`` reaches exactly.
 Minutes on one core for a 1M-step set.
 
 Usage (from the repository root, after a run on a D4RL AntMaze dataset)::
@@ -22,13 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from superb.envs.diagnostics import (
-    stitched_steps_to_goal,
-    tabular_superb_labels,
-    value_of_steps,
-)
+from superb.envs.diagnostics import value_of_steps
 from superb.pipeline.run import prepare_inputs
 from superb.pipeline.rundir import load_run_config
+from superb.tabular.stitching import stitched_steps_to_goal, tabular_superb_labels
 
 
 def within_square_spread(labels: np.ndarray, squares: np.ndarray) -> float:
