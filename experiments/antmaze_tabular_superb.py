@@ -54,6 +54,9 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--rules", default="5,2,1,max", help="comma list: top k of 20, or max")
     parser.add_argument("--start", default="0,0", help="x,y of the evaluation start")
+    parser.add_argument(
+        "--no-limits", action="store_true", help="skip the stitching limits (the slow rows)"
+    )
     args = parser.parse_args()
     plan, config = load_run_config(args.run_dir)
     inputs = prepare_inputs(plan, config, progress=False, truth=False)
@@ -82,7 +85,7 @@ def main() -> None:
                 )
     continues = ~data.is_last
     has_successor = continues | (data.next_observations is not None) & ~np.asarray(data.terminals)
-    for n in [*range(args.iterations + 1), None]:
+    for n in [] if args.no_limits else [*range(args.iterations + 1), None]:
         steps = stitched_steps_to_goal(
             xy, successors, goal_steps, continues, has_successor, args.cell, n
         )
