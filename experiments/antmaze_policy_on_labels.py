@@ -46,7 +46,7 @@ from superb.pipeline.columns import Column
 from superb.pipeline.config import apply_overrides
 from superb.pipeline.run import prepare_inputs
 from superb.pipeline.rundir import load_run_config
-from superb.tabular.stitching import stitched_steps_to_goal, tabular_superb_labels
+from superb.tabular.stitching import data_steps_to_goal, tabular_superb_labels
 
 
 class OracleTargets:
@@ -83,16 +83,7 @@ def oracle_labels(
     data: object, gamma: float, cell: float, switches: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every step's oracle label (at most ``switches`` switches) and the steps behind it."""
-    xy = np.asarray(data.observations)[:, :2]
-    successors = data.successor_observations()[:, :2]
-    rewarded = np.asarray(data.rewards) > 0
-    # a step leads on unless it ends its episode without a successor state on record
-    continues = ~data.is_last
-    recorded = data.next_observations is not None
-    has_successor = continues | (recorded & ~np.asarray(data.terminals))
-    steps = stitched_steps_to_goal(
-        xy, successors, rewarded, continues, has_successor, cell, switches
-    )
+    steps = data_steps_to_goal(data, cell, switches)
     return value_of_steps(np.where(np.isfinite(steps), steps, 1e9), gamma), steps
 
 

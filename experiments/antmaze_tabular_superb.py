@@ -7,7 +7,7 @@ rewards and end rule) runs for ``--iterations`` rounds with the return model rep
 labels of the steps in the same ``--cell`` square of the plane
 (:func:`superb.tabular.stitching.cell_proposals`). Beside them: the run's own labels and the
 tabular stitching limit with at most n switches
-(:func:`superb.tabular.stitching.stitched_steps_to_goal`), which ``max`` reaches exactly.
+(:func:`superb.tabular.stitching.data_steps_to_goal`), which ``max`` reaches exactly.
 Minutes on one core for a 1M-step set.
 
 Usage (from the repository root, after a run on a D4RL AntMaze dataset)::
@@ -25,7 +25,7 @@ import numpy as np
 from superb.envs.diagnostics import value_of_steps
 from superb.pipeline.run import prepare_inputs
 from superb.pipeline.rundir import load_run_config
-from superb.tabular.stitching import stitched_steps_to_goal, tabular_superb_labels
+from superb.tabular.stitching import data_steps_to_goal, tabular_superb_labels
 
 
 def within_square_spread(labels: np.ndarray, squares: np.ndarray) -> float:
@@ -62,7 +62,6 @@ def main() -> None:
     inputs = prepare_inputs(plan, config, progress=False, truth=False)
     data, setup = inputs.data, inputs.setup
     xy = np.asarray(data.observations)[:, :2]
-    successors = data.successor_observations()[:, :2]
     goal_steps = np.asarray(data.rewards) > 0
     goal = xy[goal_steps].mean(axis=0)
     start = np.array([float(v) for v in args.start.split(",")])
@@ -83,12 +82,8 @@ def main() -> None:
                 print(
                     f"| the run's | {n} | {summary(run[f'labels_{n}'], near_start, far, squares)} |"
                 )
-    continues = ~data.is_last
-    has_successor = continues | (data.next_observations is not None) & ~np.asarray(data.terminals)
     for n in [] if args.no_limits else [*range(args.iterations + 1), None]:
-        steps = stitched_steps_to_goal(
-            xy, successors, goal_steps, continues, has_successor, args.cell, n
-        )
+        steps = data_steps_to_goal(data, args.cell, n)
         limit = value_of_steps(np.where(np.isfinite(steps), steps, 1e9), setup.gamma)
         switches = "any" if n is None else n
         row = summary(limit, near_start, far, squares)

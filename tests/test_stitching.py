@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from superb.envs.diagnostics import value_of_steps
-from superb.tabular.stitching import cell_proposals, stitched_steps_to_goal, tabular_superb_labels
+from superb.tabular.stitching import (
+    cell_proposals,
+    data_steps_to_goal,
+    stitched_steps_to_goal,
+    tabular_superb_labels,
+)
 
 
 def test_stitched_steps_by_hand() -> None:
@@ -133,13 +138,10 @@ def test_largest_cell_proposals_give_the_stitching_limit() -> None:
     )
     gamma, floor = 0.9, -10.0
     rewards = at_goal - 1.0
-    continues = ~np.asarray(timeouts) & ~np.asarray(terminals)
     setup = LabelSetup(rewards, "antmaze", gamma, "bootstrap", floor, 0.0)
     iterations = tabular_superb_labels(data, setup, cell_size=1.0, top_k=None, iterations=3)
     for switches, labels in enumerate(iterations):
-        steps = stitched_steps_to_goal(
-            xy, successors, at_goal, continues, np.asarray(timeouts) | continues, 1.0, switches
-        )
+        steps = data_steps_to_goal(data, cell_size=1.0, max_switches=switches)
         reached = np.isfinite(steps)
         np.testing.assert_allclose(labels[reached], value_of_steps(steps[reached], gamma))
         assert (labels[~reached] < value_of_steps(steps[reached], gamma).min()).all()

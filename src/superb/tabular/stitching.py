@@ -9,13 +9,19 @@ place, where an agent may switch from one recording to the other.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from superb.tabular.core import empirical_top_quantile_mean
 
-__all__ = ["cell_proposals", "stitched_steps_to_goal", "tabular_superb_labels"]
+__all__ = [
+    "cell_proposals",
+    "data_steps_to_goal",
+    "stitched_steps_to_goal",
+    "tabular_superb_labels",
+]
 
 
 def _squares(
@@ -71,39 +77,52 @@ def stitched_steps_to_goal(
     occupied = own[order][starts]
     following = np.minimum(np.arange(n) + 1, n - 1)
 
-    def solve(switch_to: np.ndarray) -> np.ndarray:
-        """The fixed point with the cells' best values ``switch_to`` one switch away."""
+    def best_of_cells(steps: np.ndarray) -> np.ndarray:
+        best = np.full(count, np.inf)
+        best[occupied] = np.minimum.reduceat(steps[order], starts)
+        return best
+
+    def solve(switch_to: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """The fixed point of the relation with ``switch_to(steps)`` the cells' best values
+        one switch away."""
         steps = np.where(goal, 0.0, np.inf)
         for _ in range(max_sweeps):
             stay = np.where(onward, steps[following], np.inf)
-            switch = np.where(leads, switch_to[successor_cell], np.inf)
+            switch = np.where(leads, switch_to(steps)[successor_cell], np.inf)
             updated = np.where(goal, 0.0, 1.0 + np.minimum(stay, switch))
             if np.array_equal(updated, steps):
                 return steps
             steps = updated
         raise RuntimeError(f"no fixed point after {max_sweeps} sweeps")
 
-    def best_of_cells(steps: np.ndarray) -> np.ndarray:
-        best = np.full(count, np.inf)
-        best[occupied] = np.minimum.reduceat(steps[order], starts)
-        return best
-
-    if max_switches is None:  # one fixed point: every sweep may switch again
-        steps = np.where(goal, 0.0, np.inf)
-        for _ in range(max_sweeps):
-            switch = np.where(leads, best_of_cells(steps)[successor_cell], np.inf)
-            updated = np.where(goal, 0.0, 1.0 + switch)  # a step's own successor is in its cell
-            if np.array_equal(updated, steps):
-                return steps
-            steps = updated
-        raise RuntimeError(f"no fixed point after {max_sweeps} sweeps")
-    steps = solve(np.full(count, np.inf))
+    if max_switches is None:  # every sweep may switch again: one fixed point
+        return solve(best_of_cells)
+    steps = solve(lambda _: np.full(count, np.inf))
     for _ in range(max_switches):
-        updated = solve(best_of_cells(steps))
+        best = best_of_cells(steps)
+        updated = solve(lambda _, best=best: best)
         if np.array_equal(updated, steps):
             break
         steps = updated
     return steps
+
+
+def data_steps_to_goal(data: Any, cell_size: float, max_switches: int | None = None) -> np.ndarray:
+    """:func:`stitched_steps_to_goal` of a maze dataset (a
+    :class:`superb.data.trajectories.Trajectories`): positions are the first two observation
+    dimensions, goal steps the rewarded ones, and an episode's last step leads on only where
+    the file records its next observation and it is not a terminal."""
+    continues = ~data.is_last
+    recorded = data.next_observations is not None
+    return stitched_steps_to_goal(
+        np.asarray(data.observations)[:, :2],
+        data.successor_observations()[:, :2],
+        np.asarray(data.rewards) > 0,
+        continues,
+        continues | (recorded & ~np.asarray(data.terminals)),
+        cell_size,
+        max_switches,
+    )
 
 
 def cell_proposals(
