@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -167,11 +168,11 @@ def test_quick_gym_is_paper_gym_semantics_at_quick_sizes() -> None:
     assert default_size("hopper-medium", "quick") is None
 
 
-def test_quick_antmaze_is_quick_with_the_papers_proposals_and_a_wider_policy() -> None:
+def test_quick_antmaze_small_is_quick_with_the_papers_proposals_and_a_wider_policy() -> None:
     quick, paper, ours = (
         get_preset("quick"),
         get_preset("paper-antmaze"),
-        get_preset("quick-antmaze"),
+        get_preset("quick-antmaze-small"),
     )
     assert ours.augment.top_k == paper.augment.top_k == 5
     assert ours.policy.hidden == (512, 512) and ours.policy.epochs == quick.policy.epochs
@@ -179,4 +180,22 @@ def test_quick_antmaze_is_quick_with_the_papers_proposals_and_a_wider_policy() -
     assert all(getattr(ours, name) == getattr(quick, name) for name in same)
     from superb.pipeline.job import default_size
 
-    assert default_size("antmaze-medium-diverse", "quick-antmaze") is None  # the registry's 1M
+    assert default_size("antmaze-medium-diverse", "quick-antmaze-small") is None  # the 1M
+
+
+def test_quick_antmaze_is_the_tuned_paper_pipeline_at_a_quarter_of_its_policy_epochs() -> None:
+    """Every field an SB(n) column reads is paper-antmaze's under antmaze-paper.toml's
+    `tuned` overrides except the policy's epochs, so that its held-out rows can be read from
+    the paper-size trials' evaluations at epoch 25; the baselines keep the small preset's."""
+    from superb.pipeline.job import default_size
+
+    ours, small = get_preset("quick-antmaze"), get_preset("quick-antmaze-small")
+    tuned = apply_overrides(
+        get_preset("paper-antmaze"),
+        ["labels.end_rule=bootstrap", "targets.delta=60", "evaluation.actions=sample"],
+    )
+    for name in ("labels", "qrn", "augment", "targets", "evaluation"):
+        assert getattr(ours, name) == getattr(tuned, name), name
+    assert ours.policy == dataclasses.replace(tuned.policy, epochs=25)
+    assert (ours.iql, ours.cql, ours.dt) == (small.iql, small.cql, small.dt)
+    assert default_size("antmaze-medium-diverse", "quick-antmaze") is None

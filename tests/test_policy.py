@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from superb.agents.rvs import (
     PolicyConfig,
+    PolicyModel,
     act,
     load_policy,
     log_prob,
@@ -493,3 +494,21 @@ def test_constant_feature_and_progress_bar(data, capsys):
     np.testing.assert_allclose(model.obs_mean[:-1], s[:, :-1].mean(axis=0), rtol=1e-5)
     assert np.isfinite(act(model, s[:10], g[:10])).all()
     assert "policy" in capsys.readouterr().err
+
+
+def test_a_shorter_run_is_the_prefix_of_a_longer_one(data):
+    """The learning rate is constant and each epoch's shuffle is keyed by the epoch, so the
+    policy after k of N epochs is the policy of a k-epoch run: an evaluation at epoch 25 of a
+    100-epoch run scores quick-antmaze's 25-epoch policy."""
+    s, a, g = data
+    seen: dict[int, list[np.ndarray]] = {}  # copies: on_epoch's model lives for the call only
+
+    def keep(epoch: int, model: PolicyModel) -> None:
+        seen[epoch] = [np.array(leaf) for leaf in jax.tree_util.tree_leaves(model.params)]
+
+    train_policy(s, a, g, dataclasses.replace(TINY, epochs=4), seed=3, on_epoch=keep, every=2)
+    short = train_policy(s, a, g, dataclasses.replace(TINY, epochs=2), seed=3)
+    prefix, final = seen[2], seen[4]
+    shorter = jax.tree_util.tree_leaves(short.params)
+    assert all(np.array_equal(x, y) for x, y in zip(prefix, shorter, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(prefix, final, strict=True))

@@ -296,7 +296,7 @@ def cql_preset(name: str) -> CQLConfig:
       samples keep it above 2 (measured: 2.0-2.3 at 25k-35k updates), so ``alpha'`` rose
       to 3.7e6 and the TD error grew from 22 to 690 on the point maze.
     - ``"quick-pointmaze"``: ``paper-pointmaze`` at ``quick``'s sizes (the ``quick`` run
-      preset's CQL; ``quick-antmaze`` keeps ``quick``).
+      preset's CQL; the ``quick-antmaze`` presets keep ``quick``).
     """
     if name == "paper":
         return CQLConfig(penalty_clip_min=-200.0)

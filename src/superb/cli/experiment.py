@@ -44,7 +44,10 @@ def run(
         str, typer.Option(help="Training seeds: N (0..N-1) or START:STOP (START..STOP-1).")
     ] = DEFAULT_SEEDS,
     preset: Annotated[
-        str, typer.Option(help="quick, quick-antmaze, quick-gym, paper-antmaze or paper-gym.")
+        str,
+        typer.Option(
+            help="quick, quick-antmaze, quick-antmaze-small, quick-gym, paper-antmaze or paper-gym."
+        ),
     ] = DEFAULT_PRESET,
     config_file: Annotated[
         Path | None, typer.Option("--config", help="TOML/YAML/JSON file of config fields.")
@@ -227,7 +230,10 @@ def augment(
     target: Annotated[Path, typer.Argument(help="Output .hdf5, .npz or Minari folder.")],
     iterations: Annotated[int, typer.Option(help="SUPERB iterations.")] = 1,
     preset: Annotated[
-        str, typer.Option(help="quick, quick-antmaze, quick-gym, paper-antmaze or paper-gym.")
+        str,
+        typer.Option(
+            help="quick, quick-antmaze, quick-antmaze-small, quick-gym, paper-antmaze or paper-gym."
+        ),
     ] = "quick",
     overrides: Annotated[list[str] | None, typer.Option("--set", help="qrn.epochs=3")] = None,
     size: Size = None,

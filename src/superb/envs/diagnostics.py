@@ -110,7 +110,7 @@ def calibration(
     """Labels against true values: bias, spread, and how many overestimate by more than
     ``margin`` (in return units), over all states and over the tenth nearest the goal (the
     highest true values), where stitched labels' errors gather (D4RL-procedure
-    antmaze-medium-diverse, quick-antmaze, seed 0: 0.4 / 1.6 / 3.3 % of all labels after
+    antmaze-medium-diverse, quick-antmaze-small, seed 0: 0.4 / 1.6 / 3.3 % of all labels after
     1 / 2 / 3 iterations, 2.8 / 6.2 / 7.4 % of the tenth nearest the goal)."""
     truth = np.asarray(true_values, dtype=np.float64)
     error = np.asarray(labels, dtype=np.float64) - truth

@@ -29,10 +29,17 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     locomotion settings at 200k updates: for Gym datasets on a CPU (generated medium and
     expert sets at 200k transitions).
 ``quick-antmaze``
-    ``quick`` for AntMaze on a CPU: proposals from the top 5 quantiles (the
+    ``paper-antmaze``'s return model, proposals and 2 x 1024 policy for AntMaze on a CPU: the
+    policy trained 25 epochs instead of 100, the ``bootstrap`` end-of-episode rule, targets
+    delta 60 above V(G|s) and sampled actions (chosen on antmaze-medium-diverse, data seed 0,
+    training seed 0; experiments/README.md, ``antmaze-cpu.toml``); IQL, CQL and DT at
+    ``quick-antmaze-small``'s sizes. About 70 min a seed on one core.
+``quick-antmaze-small``
+    ``quick`` for AntMaze at a fraction of that cost: proposals from the top 5 quantiles (the
     paper's) and a 2 x 512 policy, chosen on ``antmaze-medium-stitch-singletask`` and one
     column of ``antmaze-medium-diverse`` (experiments/README.md); the datasets' own r - 1
-    rewards and gamma 0.997; CORL's AntMaze CQL at CPU size (cql preset ``quick``).
+    rewards and gamma 0.997; CORL's AntMaze CQL at CPU size (cql preset ``quick``). It
+    solves the umaze but rarely the medium and large mazes (docs/results.md).
 
 Every field can be overridden with ``section.field=value`` strings (:func:`apply_overrides`).
 """
@@ -322,7 +329,7 @@ def _quick_gym() -> SuperbConfig:
     )
 
 
-def _quick_antmaze() -> SuperbConfig:
+def _quick_antmaze_small() -> SuperbConfig:
     """``quick`` with two changes measured on the ant (experiments/README.md, data seed 0,
     training seed 0): proposals from the top 5 of 20 quantiles (the paper's; top 2 pushes 12 %
     of the stitch labels above the maze's true values after 2 iterations and 33 % after 3,
@@ -339,11 +346,41 @@ def _quick_antmaze() -> SuperbConfig:
     )
 
 
+# The CPU preset's policy budget and targets, chosen on antmaze-medium-diverse (data seed 0,
+# training seed 0) from the paper-size run: its 2 x 1024 policy after 100 epochs, re-scored with
+# `superb evaluate`, reached the goal in 0 % at delta 0 and 83 % at delta 60 with sampled
+# actions (mean actions 67 %), against IQL's 73 % on the same data; seeds 1-2 reached 66 % and
+# 84 % after 25 of their 100 epochs (experiments/README.md, antmaze-paper.toml's `tuned`).
+QUICK_ANTMAZE_EPOCHS = 25
+QUICK_ANTMAZE_DELTA = 60.0
+
+
+def _quick_antmaze() -> SuperbConfig:
+    """``paper-antmaze``'s SB(n) pipeline at a quarter of its policy budget, with the three
+    choices the paper leaves open made on the ant: the ``bootstrap`` end-of-episode rule (the
+    paper's rule labels a 1000-step timeout r alone, so the labels at a recording's end never
+    learn that the goal is near; its policy reached the goal in 0 % at every delta tried), a
+    delta of 60 above V(G|s) (the paper tunes delta per environment and N and does not give
+    it) and sampled actions. Return model, proposals and policy width are the paper's: the
+    small return model of ``quick-antmaze-small`` leaves the labels short of the start, and
+    its policies rarely reach the goal. The baseline columns keep the small preset's sizes."""
+    paper, small = _paper_antmaze(), _quick_antmaze_small()
+    return replace(
+        small,
+        labels=replace(paper.labels, end_rule="bootstrap"),
+        qrn=paper.qrn,
+        augment=paper.augment,
+        policy=replace(paper.policy, epochs=QUICK_ANTMAZE_EPOCHS),
+        targets=replace(paper.targets, delta=QUICK_ANTMAZE_DELTA),
+    )
+
+
 PRESETS: dict[str, typing.Callable[[], SuperbConfig]] = {
     "paper-antmaze": _paper_antmaze,
     "paper-gym": _paper_gym,
     "quick": _quick,
     "quick-antmaze": _quick_antmaze,
+    "quick-antmaze-small": _quick_antmaze_small,
     "quick-gym": _quick_gym,
 }
 
