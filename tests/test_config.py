@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -189,11 +191,10 @@ def test_quick_antmaze_is_the_tuned_paper_pipeline_at_a_quarter_of_its_policy_ep
     the paper-size trials' evaluations at epoch 25; the baselines keep the small preset's."""
     from superb.pipeline.job import default_size
 
+    spec = Path(__file__).parents[1] / "experiments" / "antmaze-paper.toml"
+    overrides = tomllib.loads(spec.read_text())["settings"]["tuned"]["set"]
     ours, small = get_preset("quick-antmaze"), get_preset("quick-antmaze-small")
-    tuned = apply_overrides(
-        get_preset("paper-antmaze"),
-        ["labels.end_rule=bootstrap", "targets.delta=60", "evaluation.actions=sample"],
-    )
+    tuned = apply_overrides(get_preset("paper-antmaze"), overrides)
     for name in ("labels", "qrn", "augment", "targets", "evaluation"):
         assert getattr(ours, name) == getattr(tuned, name), name
     assert ours.policy == dataclasses.replace(tuned.policy, epochs=25)

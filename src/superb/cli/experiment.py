@@ -11,6 +11,7 @@ import typer
 from superb.cli.shared import Size, selection, setup_logging
 from superb.common.tables import markdown_table
 from superb.errors import SuperbError
+from superb.pipeline.config import PRESETS
 from superb.pipeline.job import (
     DEFAULT_ITERATIONS,
     DEFAULT_METHODS,
@@ -21,6 +22,8 @@ from superb.pipeline.job import (
 )
 
 __all__ = ["augment", "evaluate", "run"]
+
+PRESET_HELP = "One of: " + ", ".join(sorted(PRESETS)) + "."
 
 
 def run(
@@ -43,12 +46,7 @@ def run(
     seeds: Annotated[
         str, typer.Option(help="Training seeds: N (0..N-1) or START:STOP (START..STOP-1).")
     ] = DEFAULT_SEEDS,
-    preset: Annotated[
-        str,
-        typer.Option(
-            help="quick, quick-antmaze, quick-antmaze-small, quick-gym, paper-antmaze or paper-gym."
-        ),
-    ] = DEFAULT_PRESET,
+    preset: Annotated[str, typer.Option(help=PRESET_HELP)] = DEFAULT_PRESET,
     config_file: Annotated[
         Path | None, typer.Option("--config", help="TOML/YAML/JSON file of config fields.")
     ] = None,
@@ -229,12 +227,7 @@ def augment(
     source: Annotated[str, typer.Argument(help="Dataset name or file to augment.")],
     target: Annotated[Path, typer.Argument(help="Output .hdf5, .npz or Minari folder.")],
     iterations: Annotated[int, typer.Option(help="SUPERB iterations.")] = 1,
-    preset: Annotated[
-        str,
-        typer.Option(
-            help="quick, quick-antmaze, quick-antmaze-small, quick-gym, paper-antmaze or paper-gym."
-        ),
-    ] = "quick",
+    preset: Annotated[str, typer.Option(help=PRESET_HELP)] = "quick",
     overrides: Annotated[list[str] | None, typer.Option("--set", help="qrn.epochs=3")] = None,
     size: Size = None,
     seed: Annotated[int, typer.Option(help="Seed of the return models.")] = 0,
