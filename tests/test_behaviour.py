@@ -7,6 +7,8 @@ checkpoint against the uninterrupted run."""
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -308,3 +310,42 @@ def test_medium_replay_without_a_run_is_one_clear_line(tmp_path, monkeypatch) ->
         datasets.load("hopper-medium-replay", progress=False)
     assert "\n" not in str(error.value)
     assert not (tmp_path / "generated").exists() or not list((tmp_path / "generated").iterdir())
+
+
+def test_export_command_names_no_folder_of_the_machine_it_ran_on(tmp_path, monkeypatch) -> None:
+    # the manifest ships with the package: a run in the data folder is written as
+    # $SUPERB_DATA/..., the default --to (the package's assets) is left out
+    from superb.cli.data import export_command
+
+    monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
+    run, assets = tmp_path / "data" / "behaviour" / "hopper-seed0", tmp_path / "assets"
+    run.mkdir(parents=True)
+    assert export_command(run, "medium", None, 20, assets=assets) == (
+        "superb data export-behaviour $SUPERB_DATA/behaviour/hopper-seed0 --level medium"
+        " --episodes 20"
+    )
+    assert export_command(run, "expert", assets, 5, assets=assets).endswith("--episodes 5")
+    mine = tmp_path / "mine"
+    assert export_command(Path("runs/b"), "medium", mine, 20, assets=assets) == (
+        f"superb data export-behaviour runs/b --level medium --episodes 20 --to {mine}"
+    )
+
+
+def test_shipped_manifests_hold_no_absolute_paths() -> None:
+    from superb.data.generators.gym_policy import ASSETS
+
+    def strings(value):
+        if isinstance(value, dict):
+            for item in value.values():
+                yield from strings(item)
+        elif isinstance(value, list):
+            for item in value:
+                yield from strings(item)
+        elif isinstance(value, str):
+            yield value
+
+    manifests = sorted(ASSETS.glob("*.json"))
+    assert manifests
+    for path in manifests:
+        for text in strings(json.loads(path.read_text())):
+            assert not re.search(r"(^|\s)~?/\w[\w.-]*/", text), (path, text)

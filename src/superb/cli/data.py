@@ -355,6 +355,20 @@ def data_train_behaviour(
     )
 
 
+def export_command(run: Path, level: str, to: Path | None, episodes: int, *, assets: Path) -> str:
+    """The export as a command another machine can run, for the shipped manifest: the run
+    folder as ``$SUPERB_DATA/...`` when it lies in the data folder, no ``--to`` when it is
+    the package's assets (the default), never this machine's absolute paths there."""
+    from superb.envs.registry import cache_dir
+
+    root, folder = cache_dir().resolve(), run.resolve()
+    where = f"$SUPERB_DATA/{folder.relative_to(root)}" if folder.is_relative_to(root) else str(run)
+    parts = ["superb data export-behaviour", where, f"--level {level}", f"--episodes {episodes}"]
+    if to is not None and to.resolve() != assets.resolve():
+        parts.append(f"--to {to}")
+    return " ".join(parts)
+
+
 @app.command("export-behaviour")
 def data_export_behaviour(
     run: Annotated[Path, typer.Argument(help="A train-behaviour output folder.")],
@@ -379,7 +393,7 @@ def data_export_behaviour(
     if episodes < 1:
         raise SuperbError(f"--episodes must be a positive integer, got {episodes}")
     check_folder(to or ASSETS, "--to")
-    command = command_line()
+    command = export_command(run, level, to, episodes, assets=ASSETS)
     manifest = export_policy(run, level, to or ASSETS, episodes=episodes, command=command)
     measured = manifest["measured"]
     typer.echo(
