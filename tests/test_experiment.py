@@ -96,6 +96,8 @@ def test_run_writes_everything_and_report_regenerates(
 
     fresh, _ = datasets.load(DATASET, size=2000, seed=0, progress=False)
     assert results["dataset_info"]["fingerprint"] == fresh.fingerprint()
+    # the generated file, named as another machine finds it
+    assert results["dataset_info"]["source"].startswith("$SUPERB_DATA/generated/")
     assert results["data_seed"] == 0
     # BC has no target: null, not NaN
     assert results["records"]["bc"][0]["last"]["start_target"] is None

@@ -197,3 +197,39 @@ def test_the_project_speaks_of_itself_only() -> None:
         if match
     ]
     assert not found, "\n".join(found)
+
+
+# An absolute folder of the machine that wrote a record: a home, a checkout, a temporary or
+# cache folder (records name the data folder as $SUPERB_DATA and run folders relative to
+# their sweep).
+MACHINE_FOLDER = re.compile(r"(?<![\w.~$:/-])/(?:root|home|work|tmp|Users|mnt|opt|var)/")
+
+
+def test_committed_records_name_no_folder_of_the_machine_that_wrote_them() -> None:
+    root = SRC.parents[1]
+    records = [
+        p
+        for folder in (root / "experiments", root / "benchmarks", SRC / "data")
+        for p in folder.rglob("*")
+        if p.suffix in (".json", ".jsonl", ".md", ".csv")
+    ]
+    assert len(records) > 100
+    found = [
+        f"{path.relative_to(root)}:{number}: {match.group(0)!r}"
+        for path in records
+        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        for match in [MACHINE_FOLDER.search(line)]
+        if match
+    ]
+    assert not found, "\n".join(found[:20])
+
+
+def test_a_record_names_the_data_folder_as_superb_data(tmp_path, monkeypatch) -> None:
+    from superb.envs.registry import portable_path
+
+    monkeypatch.setenv("SUPERB_DATA", str(tmp_path / "data"))
+    inside = tmp_path / "data" / "generated" / "hopper-medium-n200000-s0.hdf5"
+    assert portable_path(inside) == "$SUPERB_DATA/generated/hopper-medium-n200000-s0.hdf5"
+    assert portable_path(str(inside)) == portable_path(inside)
+    assert portable_path("mine/hopper.hdf5") == "mine/hopper.hdf5"  # a user's file: as given
+    assert portable_path(tmp_path / "datasets" / "x.hdf5") == str(tmp_path / "datasets" / "x.hdf5")

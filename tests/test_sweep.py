@@ -263,7 +263,8 @@ def test_ray_sweep_writes_a_run_directory_per_trial_equal_to_superb_run(
     rows = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
     assert len(rows) == 4
     for row in rows:
-        results = read(Path(row["run_dir"]) / "results.json")
+        assert row["run_dir"] == f"runs/{row['key']}"  # relative: the sweep folder can move
+        results = read(out / row["run_dir"] / "results.json")
         assert row["scores"] == {c: r[0]["last"]["score"] for c, r in results["records"].items()}
     (invocation,) = read(out / "sweep.json")["invocations"]
     assert invocation["engine"] == "ray" and invocation["trials_run"] == 4

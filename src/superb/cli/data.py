@@ -359,10 +359,9 @@ def export_command(run: Path, level: str, to: Path | None, episodes: int, *, ass
     """The export as a command another machine can run, for the shipped manifest: the run
     folder as ``$SUPERB_DATA/...`` when it lies in the data folder, no ``--to`` when it is
     the package's assets (the default), never this machine's absolute paths there."""
-    from superb.envs.registry import cache_dir
+    from superb.envs.registry import portable_path
 
-    root, folder = cache_dir().resolve(), run.resolve()
-    where = f"$SUPERB_DATA/{folder.relative_to(root)}" if folder.is_relative_to(root) else str(run)
+    where = portable_path(run)
     parts = ["superb data export-behaviour", where, f"--level {level}", f"--episodes {episodes}"]
     if to is not None and to.resolve() != assets.resolve():
         parts.append(f"--to {to}")

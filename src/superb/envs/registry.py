@@ -100,6 +100,16 @@ def cache_dir() -> Path:
     return Path(os.environ.get("SUPERB_DATA", "~/.cache/superb")).expanduser()
 
 
+def portable_path(path: str | Path) -> str:
+    """``path`` as a record that reads the same on another machine: ``$SUPERB_DATA/...``
+    inside the data folder (generated sets, behaviour runs), otherwise as given."""
+    root = cache_dir().resolve()
+    resolved = Path(path).expanduser().resolve()
+    if resolved.is_relative_to(root):
+        return f"$SUPERB_DATA/{resolved.relative_to(root).as_posix()}"
+    return str(path)
+
+
 # ------------------------------------------------------------------------ generators
 def _pointmaze_generator(**kwargs: Any) -> dict[str, np.ndarray]:
     from superb.data.generators.pointmaze import generate_pointmaze

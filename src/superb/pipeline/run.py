@@ -88,6 +88,15 @@ def prepare_inputs(
     return Inputs(data, spec, setup, values)
 
 
+def _portable_source(metadata: dict[str, Any]) -> dict[str, str]:
+    """The data's file as results.json records it: ``$SUPERB_DATA/...`` for the data folder,
+    so that a committed record names no folder of the machine that ran it."""
+    from superb.envs.registry import portable_path
+
+    source = metadata.get("source")
+    return {"source": portable_path(source)} if source else {}
+
+
 def data_identity(plan: RunPlan, inputs: Inputs, fingerprint: str) -> dict[str, Any]:
     """What :func:`superb.pipeline.rundir.bind_data` records of the run's data."""
     return {
@@ -210,7 +219,11 @@ def _run_locked(
     spec, data = inputs.spec, inputs.data
     results = {
         "dataset": plan.dataset,
-        "dataset_info": {**data.metadata, "fingerprint": fingerprint},
+        "dataset_info": {
+            **data.metadata,
+            **_portable_source(data.metadata),
+            "fingerprint": fingerprint,
+        },
         "data_seed": plan.data_seed,
         "score": spec.score if spec is not None else None,
         "evaluated": spec is not None and spec.env is not None,

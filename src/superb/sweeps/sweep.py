@@ -16,10 +16,11 @@ same machine (XLA's results depend on its thread count). ``resources.pin_cores =
 each worker to cores of its own (:func:`pin_to_free_cores`): no oversubscription on a
 many-core machine, at the price of numbers that equal a run on that many cores instead.
 
-Outputs, written atomically: ``OUT/trials.jsonl`` (one row per finished trial: its scores and
-wall time), ``OUT/summary.md`` (per setting, the Table-1 table pooled over dataset and
-training seeds and rliable's aggregates over datasets; then every trial), ``OUT/sweep.json``
-(the spec and, per invocation, engine, trials run and wall time) and ``OUT/plots/``.
+Outputs, written atomically: ``OUT/trials.jsonl`` (one row per finished trial: its scores,
+wall time and run folder relative to ``OUT``), ``OUT/summary.md`` (per setting, the Table-1
+table pooled over dataset and training seeds and rliable's aggregates over datasets; then
+every trial), ``OUT/sweep.json`` (the spec and, per invocation, engine, trials run and wall
+time) and ``OUT/plots/``.
 """
 
 from __future__ import annotations
@@ -550,17 +551,29 @@ def _prepare_data(trials: list[Trial], progress: bool) -> None:
 
 
 def _write_rows(out: Path, spec: SweepSpec, rows: dict[str, Row]) -> None:
-    lines = [jsonio.dumps(rows[t.key]) for t in spec.trials if t.key in rows]
+    """``trials.jsonl``, each row's ``run_dir`` relative to the sweep folder (which can be
+    moved or committed)."""
+    lines = [
+        jsonio.dumps({**rows[t.key], "run_dir": _relative(Path(rows[t.key]["run_dir"]), out)})
+        for t in spec.trials
+        if t.key in rows
+    ]
     write_text(out / "trials.jsonl", "\n".join(lines) + "\n")
 
 
 def _record_invocation(out: Path, spec: SweepSpec, invocation: dict[str, Any]) -> None:
     path = out / "sweep.json"
     record = read_json(path, "a sweep folder's record") if path.exists() else {"invocations": []}
-    record["spec"] = str(spec.path.resolve())
+    record["spec"] = _relative(spec.path, Path.cwd())
     record["trials"] = len(spec.trials)
     record["invocations"].append(invocation)
     write_text(path, jsonio.dumps(record, indent=1))
+
+
+def _relative(path: Path, folder: Path) -> str:
+    """``path`` relative to ``folder`` when it lies inside it, else as given."""
+    resolved, base = path.resolve(), folder.resolve()
+    return resolved.relative_to(base).as_posix() if resolved.is_relative_to(base) else str(path)
 
 
 # ------------------------------------------------------------------------ the summary
