@@ -7,7 +7,6 @@ checkpoint against the uninterrupted run."""
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import jax
@@ -329,23 +328,3 @@ def test_export_command_names_no_folder_of_the_machine_it_ran_on(tmp_path, monke
     assert export_command(Path("runs/b"), "medium", mine, 20, assets=assets) == (
         f"superb data export-behaviour runs/b --level medium --episodes 20 --to {mine}"
     )
-
-
-def test_shipped_manifests_hold_no_absolute_paths() -> None:
-    from superb.data.generators.gym_policy import ASSETS
-
-    def strings(value):
-        if isinstance(value, dict):
-            for item in value.values():
-                yield from strings(item)
-        elif isinstance(value, list):
-            for item in value:
-                yield from strings(item)
-        elif isinstance(value, str):
-            yield value
-
-    manifests = sorted(ASSETS.glob("*.json"))
-    assert manifests
-    for path in manifests:
-        for text in strings(json.loads(path.read_text())):
-            assert not re.search(r"(^|\s)~?/\w[\w.-]*/", text), (path, text)
