@@ -143,7 +143,12 @@ def test_quick_gym_is_paper_gym_semantics_at_quick_sizes() -> None:
         )
     )
     assert (ours.targets.aggregate, ours.targets.top_k) == (paper.targets.aggregate, 5)
-    assert ours.qrn == quick.qrn and ours.policy.hidden == quick.policy.hidden
+    # its own two choices: the clock of Gym's 1000-step limit and targets 300 above V(G|s);
+    # paper-gym keeps the paper's state-only model and no offset
+    assert ours.qrn == dataclasses.replace(quick.qrn, time_limit=1000)
+    assert ours.targets == dataclasses.replace(paper.targets, delta=300.0)
+    assert (paper.qrn.time_limit, paper.targets.delta) == (None, 0.0)
+    assert ours.policy.hidden == quick.policy.hidden
     assert ours.policy.epochs == 200
     assert ours.iql.expectile == paper.iql.expectile == 0.7
     assert ours.iql.temperature == paper.iql.temperature == 3.0

@@ -27,7 +27,8 @@ A :class:`SuperbConfig` nests one dataclass per stage: ``labels`` (returns and r
     ``paper-gym``'s semantics (raw rewards, gamma 1, the paper's end rule, ensemble min, top 5)
     at ``quick``'s network sizes, policies trained 200 epochs, mean actions and IQL's
     locomotion settings at 200k updates: for Gym datasets on a CPU (generated medium and
-    expert sets at 200k transitions).
+    expert sets at 200k transitions). Its return model reads the fraction of the 1000-step
+    limit left and its targets ask 300 above V(G|s) (``QUICK_GYM_DELTA``).
 ``quick-antmaze``
     ``paper-antmaze``'s return model, proposals and 2 x 1024 policy for AntMaze on a CPU: the
     policy trained 25 epochs instead of 100, the ``bootstrap`` end-of-episode rule, targets
@@ -303,6 +304,21 @@ def _quick() -> SuperbConfig:
     )
 
 
+# quick-gym's two choices where the paper is silent or tunes per environment, made at 50
+# evaluation episodes over training seeds 0-2 (experiments/README.md, gym-defaults.toml):
+# a return model that reads the fraction of Gym's 1000-step limit left (with gamma 1 a
+# state-only model has no clock, and on halfcheetah-medium-replay its labels run to three
+# times the best episode's return and every SB column to 2-4 points against RvS's 22-36;
+# with the clock all sit at RvS's 35-36), and targets 300 above V(G|s) (the paper tunes
+# delta per environment; on hopper-medium-replay with the clock delta 300 lifted the mean of
+# every column, RvS 40.6 -> 45.5 and SB(1-3) 53.0 / 41.6 / 27.4 -> 75.7 / 50.1 / 36.5, while
+# delta 1000 and the lower top-10 / top-20 quantile targets lowered most). Chosen on
+# halfcheetah- and hopper-medium-replay and hopper-medium; the walker2d and
+# halfcheetah-medium sets are reported on them untuned.
+QUICK_GYM_TIME_LIMIT = 1000
+QUICK_GYM_DELTA = 300.0
+
+
 def _quick_gym() -> SuperbConfig:
     """``paper-gym``'s semantics at ``quick``'s sizes: raw rewards, undiscounted,
     the paper's end-of-episode rule (a 1000-step timeout ends the return, as RvS's
@@ -310,15 +326,18 @@ def _quick_gym() -> SuperbConfig:
     proposals and targets (the paper's Gym choice: pessimism where the data is dense and the
     danger is overestimation), mean actions at evaluation (the RvS code's practice on Gym),
     IQL's locomotion settings at 200k updates (discount 0.99, rewards scaled by the
-    trajectory-return range as IQL's code) and CQL's at quick's sizes."""
+    trajectory-return range as IQL's code) and CQL's at quick's sizes. Two choices of its
+    own, for Gym's 1000-step episodes: a time-aware return model and targets delta 300
+    above V(G|s) (``QUICK_GYM_DELTA``); ``paper-gym`` keeps the paper's literal setting."""
     quick = _quick()
     return replace(
         quick,
         labels=LabelConfig(
             gamma=1.0, reward_transform="identity", end_rule="paper", clip_targets=False
         ),
+        qrn=replace(quick.qrn, time_limit=QUICK_GYM_TIME_LIMIT),
         augment=AugmentConfig(aggregate="min", top_k=5),
-        targets=_GYM_TARGETS,
+        targets=replace(_GYM_TARGETS, delta=QUICK_GYM_DELTA),
         iql=replace(iql_preset("paper-locomotion"), steps=200_000, chunk_steps=5000),
         # 200 epochs: on halfcheetah-medium-replay (110k, the tuning task, seed 0) RvS scored
         # 2.2 / 21.9 / 36.5 after 10 / 50 / 200 epochs (quick's 10 are ~1k updates)
