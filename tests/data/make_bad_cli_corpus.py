@@ -265,6 +265,15 @@ def main() -> None:
             "steps (its env's step limit); set qrn.time_limit=1000",
         ),
         (
+            run("--dataset", "{bad}/data-now.npz", "--set", "qrn.time_limit=4"),
+            "data-now.npz: field 'terminals': a trajectory runs 5 steps (rows 0-4), longer than "
+            "qrn.time_limit=4: set it to the env's step limit, or qrn.time_limit=null",
+        ),
+        (
+            ["augment", "{bad}/data-now.npz", "{runs}/out.npz", "--set", "qrn.time_limit=4"],
+            "data-now.npz: field 'terminals': a trajectory runs 5 steps (rows 0-4)",
+        ),
+        (
             [*small_maze_run("targets.dt_rule=corl"), "--methods", "dt"],
             "targets.dt_rule=corl: CORL's DT target returns are for halfcheetah, hopper, "
             "walker2d; pointmaze-medium-stitch-singletask is none of them",

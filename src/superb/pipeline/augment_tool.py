@@ -47,7 +47,7 @@ def augment_dataset(
     config = apply_overrides(get_preset(preset), overrides or [])
     data, spec = datasets.load(source, size=size, seed=data_seed, progress=progress)
     setup = resolve_labels(config, spec, data)
-    check_time_limit(config.qrn, spec)
+    check_time_limit(config.qrn, spec, data)
     result = configured_superb(
         data, setup, config, iterations, seed, train_final_model=False, progress=progress
     )

@@ -15,6 +15,8 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from superb.core.augment import LabelSetup, label_setup
 from superb.errors import DataError, SuperbError
 from superb.pipeline.columns import Column
@@ -50,7 +52,7 @@ def check_inputs(
     """Every check of a run's inputs, in the order their errors are reported; the run's
     label setup (:func:`resolve_labels`)."""
     setup = resolve_labels(config, spec, data)
-    check_time_limit(config.qrn, spec)
+    check_time_limit(config.qrn, spec, data)
     check_dt_targets(config.targets, plan.columns, plan.dataset, setup)
     check_dt_match(config.targets, plan.columns, data, config.dt.context)
     check_head(config, setup)
@@ -83,19 +85,41 @@ def resolve_labels(
     )
 
 
-def check_time_limit(qrn_config: QRNConfig, spec: DatasetSpec | None) -> None:
+def check_time_limit(
+    qrn_config: QRNConfig, spec: DatasetSpec | None, data: Trajectories | None = None
+) -> None:
     """A time-aware return model (``qrn.time_limit`` = H) reads the fraction (H - t) / H of
     an episode left; that is only the steps left when H is the step limit of the dataset's
-    env. Another H would train on one clock and act on another: refused up front."""
+    env. Another H would train on one clock and act on another, and a recorded trajectory
+    longer than H has no clock at all past H: both refused up front (a user's own file has
+    no env to check H against, so its trajectories are)."""
     limit = qrn_config.time_limit
-    if spec is None or spec.env is None or limit is None:
+    if limit is None:
         return
-    env = spec.env
-    if limit == env.max_episode_steps:
+    if spec is not None and spec.env is not None and limit != spec.env.max_episode_steps:
+        raise SuperbError(
+            f"qrn.time_limit={limit}: {spec.name}'s episodes end at "
+            f"{spec.env.max_episode_steps} steps (its env's step limit); "
+            f"set qrn.time_limit={spec.env.max_episode_steps}"
+        )
+    if data is None or data.num_steps == 0:
         return
-    raise SuperbError(
-        f"qrn.time_limit={limit}: {spec.name}'s episodes end at {env.max_episode_steps} "
-        f"steps (its env's step limit); set qrn.time_limit={env.max_episode_steps}"
+    starts = data.recorded_trajectory_starts
+    lengths = np.diff(starts)
+    longest = int(np.argmax(lengths))
+    if lengths[longest] <= limit:
+        return
+    where = data.metadata.get("source") or data.metadata.get("dataset") or "the dataset"
+    # the field that ends a trajectory at a step limit, in each format's own words
+    field = {"d4rl": "timeouts", "minari": "truncations"}.get(
+        str(data.metadata.get("format")), "terminals"
+    )
+    raise DataError(
+        field,
+        f"a trajectory runs {int(lengths[longest]):,} steps (rows {int(starts[longest]):,}-"
+        f"{int(starts[longest + 1]) - 1:,}), longer than qrn.time_limit={limit}: set it to "
+        "the env's step limit, or qrn.time_limit=null for a return model without the clock",
+        str(where),
     )
 
 
