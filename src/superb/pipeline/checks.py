@@ -68,12 +68,11 @@ def resolve_labels(
     their place): labels of all-zero rewards would train silently on nothing.
     """
     if data.metadata.get("has_rewards") is False:
-        where = data.metadata.get("source") or data.metadata.get("dataset") or "the dataset"
         raise DataError(
             "rewards",
             "the file has none (goal-conditioned data): use a single-task dataset "
             "(e.g. NAME-singletask-task1) or add rewards",
-            str(where),
+            _source(data),
         )
     labels = config.labels
     gamma = labels.gamma if labels.gamma is not None else (spec.gamma if spec else 0.99)
@@ -109,7 +108,6 @@ def check_time_limit(
     longest = int(np.argmax(lengths))
     if lengths[longest] <= limit:
         return
-    where = data.metadata.get("source") or data.metadata.get("dataset") or "the dataset"
     # the field that ends a trajectory at a step limit, in each format's own words
     field = {"d4rl": "timeouts", "minari": "truncations"}.get(
         str(data.metadata.get("format")), "terminals"
@@ -119,8 +117,13 @@ def check_time_limit(
         f"a trajectory runs {int(lengths[longest]):,} steps (rows {int(starts[longest]):,}-"
         f"{int(starts[longest + 1]) - 1:,}), longer than qrn.time_limit={limit}: set it to "
         "the env's step limit, or qrn.time_limit=null for a return model without the clock",
-        str(where),
+        _source(data),
     )
+
+
+def _source(data: Trajectories) -> str:
+    """The file (else the dataset name) a refusal of ``data`` names."""
+    return str(data.metadata.get("source") or data.metadata.get("dataset") or "the dataset")
 
 
 def check_head(config: SuperbConfig, setup: LabelSetup) -> None:
