@@ -605,7 +605,8 @@ def test_a_column_stopped_mid_training_continues_from_its_saved_state(
 ) -> None:
     """SB(2) stopped after its first of two epochs (its training state saved after every
     epoch, its first evaluation done): resuming trains only the second epoch and ends with the
-    uninterrupted run's results and metrics, every record once, the training state removed."""
+    uninterrupted run's results and metrics, every record once, the training state removed;
+    the column's seconds count both sittings (the first made to last 1000 s by its clock)."""
     import superb.agents.rvs as rvs
     from superb.cli import main
     from superb.pipeline import stages
@@ -616,12 +617,18 @@ def test_a_column_stopped_mid_training_continues_from_its_saved_state(
 
     monkeypatch.setattr(stages, "TRAINING_SAVE_EVERY_S", 0.0)
     logger = stages._train_logger
+    offset = [0.0]
+    monkeypatch.setattr(
+        stages, "time", SimpleNamespace(perf_counter=lambda: time.perf_counter() + offset[0])
+    )
 
     def stopping(ctx, seed, column):
         record = logger(ctx, seed, column)
 
         def log(step, info):
             record(step, info)
+            if column == "sb2" and step == 1:
+                offset[0] = 1000.0  # before the state is saved after epoch 1
             if column == "sb2" and step == 2:
                 raise _Stopped
 
@@ -635,6 +642,7 @@ def test_a_column_stopped_mid_training_continues_from_its_saved_state(
     assert saved.exists() and not (cut / "seed-0" / "sb2.json").exists()
 
     monkeypatch.setattr(stages, "_train_logger", logger)
+    monkeypatch.setattr(stages, "time", time)
     epochs_trained = []
     train_epoch = rvs._train_epoch
     monkeypatch.setattr(
@@ -646,3 +654,5 @@ def test_a_column_stopped_mid_training_continues_from_its_saved_state(
     assert comparable(resumed) == comparable(json.loads((done / "results.json").read_text()))
     assert _metric_rows(cut) == _metric_rows(done)
     assert not list(cut.glob("seed-0/training-*"))  # every model saved, no state left over
+    (sb2,) = resumed["records"]["sb2"]
+    assert 1000.0 < sb2["seconds"] < 1100.0

@@ -136,13 +136,32 @@ def configured_superb(
     )
 
 
+class _Stopwatch:
+    """The seconds a column's training took over all the sittings it took: a continued
+    training adds the seconds its saved state had recorded (work done after a stopped
+    sitting's last save is counted once, when it is done again)."""
+
+    def __init__(self) -> None:
+        self.before = 0.0
+        self.start = time.perf_counter()
+
+    def seconds(self) -> float:
+        return self.before + time.perf_counter() - self.start
+
+
 def _training_checkpoint(
-    ctx: Context, seed: int, name: str, config: ModelConfig, **notes: Any
+    ctx: Context,
+    seed: int,
+    name: str,
+    config: ModelConfig,
+    stopwatch: _Stopwatch | None = None,
+    save_notes: Callable[[], Any] | None = None,
+    load_notes: Callable[[Any], None] | None = None,
 ) -> TrainingCheckpoint:
     """Where model ``name`` (a column's key, or ``qrn-N``) of seed ``seed`` keeps its training
     state while it trains, so that a stopped run continues mid-fit (``training-<name>.msgpack``,
-    removed once the model is saved). ``notes``: ``save_notes``/``load_notes`` of the
-    checkpoint."""
+    removed once the model is saved). The state keeps ``stopwatch``'s seconds so far and
+    ``save_notes()``; a continued training gives them back (``load_notes(notes)``)."""
     fingerprint = {
         "model": name,
         "seed": seed,
@@ -150,7 +169,24 @@ def _training_checkpoint(
         "transitions": int(ctx.data.num_steps),
     }
     path = _seed_dir(ctx, seed) / f"training-{name}.msgpack"
-    return TrainingCheckpoint(path, fingerprint, every_s=TRAINING_SAVE_EVERY_S, **notes)
+
+    def save() -> dict[str, Any]:
+        return {
+            "seconds": stopwatch.seconds() if stopwatch is not None else None,
+            "notes": save_notes() if save_notes is not None else None,
+        }
+
+    def load(saved: Any) -> None:
+        if not (isinstance(saved, dict) and set(saved) == {"seconds", "notes"}):
+            saved = {"seconds": None, "notes": saved}  # a state saved without its seconds
+        if stopwatch is not None and saved["seconds"] is not None:
+            stopwatch.before = float(saved["seconds"])
+        if load_notes is not None:
+            load_notes(saved["notes"])
+
+    return TrainingCheckpoint(
+        path, fingerprint, every_s=TRAINING_SAVE_EVERY_S, save_notes=save, load_notes=load
+    )
 
 
 def _verified(path: Path, load: Callable[[Path], T]) -> T | None:
@@ -505,7 +541,7 @@ def policy_stage(
         steps, labels = policy_training_labels(superb, column.label_iteration, keep)
         targets = _run_targets(ctx, column, superb)
     evaluations: list[dict[str, Any]] = []
-    start = time.perf_counter()
+    stopwatch = _Stopwatch()
 
     def on_epoch(epoch: int, model: PolicyModel) -> None:
         if evaluate is None:
@@ -531,6 +567,7 @@ def policy_stage(
         seed,
         column.key,
         policy_config,
+        stopwatch,
         save_notes=lambda: json.loads(jsonio.dumps(evaluations)),
         load_notes=restore_evaluations,
     )
@@ -557,7 +594,7 @@ def policy_stage(
         folder / f"policy-{column.key}.msgpack", model, {"column": column.key, "seed": seed}
     )
     checkpoint.discard()
-    record = _column_record(column, seed, evaluations, time.perf_counter() - start)
+    record = _column_record(column, seed, evaluations, stopwatch.seconds())
     write_text(folder / f"{column.key}.json", jsonio.dumps(record, indent=1))
     ctx.metrics.flush()
     return record
@@ -577,8 +614,8 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
         return record
     folder = _seed_dir(ctx, seed)
     n = column.label_iteration
-    start = time.perf_counter()
-    checkpoint = _training_checkpoint(ctx, seed, column.key, ctx.config.dt)
+    stopwatch = _Stopwatch()
+    checkpoint = _training_checkpoint(ctx, seed, column.key, ctx.config.dt, stopwatch)
     model = train_dt(
         ctx.data,
         superb.labels[n],
@@ -597,7 +634,7 @@ def dt_stage(ctx: Context, seed: int, column: Column, superb: SuperbResult) -> d
         ctx.metrics.add(record)
     save_dt(folder / f"policy-{column.key}.msgpack", model, {"column": column.key, "seed": seed})
     checkpoint.discard()
-    record = _column_record(column, seed, evaluations, time.perf_counter() - start)
+    record = _column_record(column, seed, evaluations, stopwatch.seconds())
     write_text(folder / f"{column.key}.json", jsonio.dumps(record, indent=1))
     ctx.metrics.flush()
     return record
@@ -668,9 +705,9 @@ def value_stage(ctx: Context, seed: int, kind: str = "iql") -> dict[str, Any]:
     if (record := _finished(ctx, seed, column, load)) is not None:
         return record
     folder = _seed_dir(ctx, seed)
-    start = time.perf_counter()
+    stopwatch = _Stopwatch()
     train_on = getattr(agent, f"train_{kind}_on")
-    checkpoint = _training_checkpoint(ctx, seed, column.key, config)
+    checkpoint = _training_checkpoint(ctx, seed, column.key, config, stopwatch)
     model = train_on(
         ctx.data,
         config,
@@ -690,7 +727,7 @@ def value_stage(ctx: Context, seed: int, kind: str = "iql") -> dict[str, Any]:
         record = {"seed": seed, "column": kind, "epoch": config.steps, **summary}
         evaluations.append(record)
         ctx.metrics.add(record)
-    result = _column_record(column, seed, evaluations, time.perf_counter() - start)
+    result = _column_record(column, seed, evaluations, stopwatch.seconds())
     write_text(folder / f"{kind}.json", jsonio.dumps(result, indent=1))
     ctx.metrics.flush()
     return result
