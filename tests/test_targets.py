@@ -174,3 +174,31 @@ def test_corl_targets_are_checked_only_for_a_run_with_a_dt_column() -> None:
         check_dt_targets(corl, [Column.parse("dt")], "pointmaze-medium-stitch", discounted)
     with pytest.raises(SuperbError, match=r"labels have gamma 0\.99 and reward transform"):
         check_dt_targets(corl, [Column.parse("dt")], "hopper-medium", discounted)
+
+
+def test_label_cap_keeps_targets_at_most_the_largest_label() -> None:
+    """``targets.label_cap``: the constant model's dynamic target (mean of the top 2, 10, plus
+    delta 3: 13) is held at the largest label 11.5; a cap above it changes nothing; the
+    static rule starts at that largest label plus delta, held there too, then decrements."""
+    from dataclasses import replace
+
+    from superb.core.augment import label_setup
+    from superb.pipeline.config import TargetConfig
+    from superb.pipeline.stages import target_rule
+    from tests.conftest import random_dataset
+
+    setup = label_setup(
+        random_dataset(np.random.default_rng(0), [5, 7]), gamma=1.0, end_rule="paper"
+    )
+    obs = np.zeros((2, 3))
+    config = TargetConfig(delta=3.0, top_k=2, label_cap=True)
+    rule = target_rule(config, setup, _constant_model(), np.array([2.0, 11.5, 4.0]))
+    np.testing.assert_allclose(rule.initial(obs), [11.5, 11.5])
+    rule = target_rule(config, setup, _constant_model(), np.array([2.0, 20.0]))
+    np.testing.assert_allclose(rule.initial(obs), [13.0, 13.0], rtol=1e-6)
+    uncapped = target_rule(replace(config, label_cap=False), setup, _constant_model(), None)
+    np.testing.assert_allclose(uncapped.initial(obs), [13.0, 13.0], rtol=1e-6)
+    static = target_rule(config, setup, None, np.array([2.0, 11.5]), static=True)
+    start = static.initial(obs)
+    np.testing.assert_array_equal(start, [11.5, 11.5])
+    np.testing.assert_array_equal(static.update(start, obs, np.array([1.0, -1.0])), [10.5, 11.5])

@@ -161,6 +161,10 @@ class TargetConfig:
     aggregate: str = "mean"
     static_value: float | None = None  # static rule's start target; None: the largest label
     clip: bool = False  # clip targets to the feasible returns [floor, ceiling] every step
+    # never ask for more than the largest label the column's policy was trained on (a target
+    # above every label asks the policy to extrapolate; with delta > 0 on data whose best
+    # episodes are the best returns reachable, as an expert's, it does)
+    label_cap: bool = False
     # RvS-R's constant target: this fraction of the way from the worst to the best average
     # reward-to-go (D4RL's reference returns per step where the dataset has them, else the
     # data's own range), as Emmons et al.'s "reward fraction"

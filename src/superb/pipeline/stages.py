@@ -357,8 +357,14 @@ def target_rule(
 ) -> TargetRule:
     """The evaluation's target rule for a column conditioned on ``labels``, which the return
     model ``model`` was fitted to: dynamic (from ``model``) or, when ``static`` or configured
-    so, the labels' largest value (needs ``labels``) decremented by each reward."""
+    so, the labels' largest value (needs ``labels``) decremented by each reward. Targets are
+    clipped to the feasible returns with ``clip`` and kept at most the labels' largest with
+    ``label_cap``."""
     bounds = {"low": setup.floor, "high": setup.ceiling} if cfg.clip else {}
+    if cfg.label_cap:
+        if labels is None:
+            raise ValueError("targets.label_cap needs the labels")
+        bounds["high"] = min(bounds.get("high", np.inf), float(np.max(labels)))
     if cfg.rule == "dynamic" and not static:
         return TargetRule(
             "dynamic",
